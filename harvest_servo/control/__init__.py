@@ -1,0 +1,1 @@
+"""Layer 2: control laws, gain presets and the supervisor."""

@@ -1,0 +1,1 @@
+"""Orchestration (layer 4): reproductions of the seed papers."""

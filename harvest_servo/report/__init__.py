@@ -1,0 +1,1 @@
+"""Edges (layer 5): figures and Markdown reports."""

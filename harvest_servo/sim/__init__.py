@@ -1,0 +1,1 @@
+"""Worlds (layer 3): kinematic simulators behind one small interface."""
