@@ -34,15 +34,19 @@ def rotation_error(m_hat: np.ndarray) -> RotationError:
     the camera) the cross product vanishes; the axis is then taken as the camera x-axis.
     """
     m = np.asarray(m_hat, float)
-    r = np.linalg.norm(m, axis=-1, keepdims=True)
-    n = m / np.where(r > 0, r, 1.0)
-    c = np.cross(n, _Z)
-    s = np.linalg.norm(c, axis=-1, keepdims=True)
-    theta = np.arccos(np.clip(n[..., 2], -1.0, 1.0))
-    u = np.where(s > 1e-12, c / np.where(s > 1e-12, s, 1.0), 0.0)
-    behind = (s[..., 0] <= 1e-12) & (n[..., 2] < 0)
-    if np.any(behind):
+    r = np.sqrt(np.sum(m * m, axis=-1))
+    mz = m[..., 2]
+    # n x z_hat = [n_y, -n_x, 0]; |n x z_hat| = sin(theta)
+    c = np.stack([m[..., 1], -m[..., 0], np.zeros_like(mz)], -1)
+    s = np.sqrt(m[..., 0] ** 2 + m[..., 1] ** 2)
+    theta = np.arctan2(s, mz)
+    ok = s > 1e-12 * np.maximum(r, 1e-300)
+    u = c / np.where(ok, s, 1.0)[..., None]
+    if not np.all(ok):
+        behind = ~ok & (mz < 0)
+        u = np.where(ok[..., None], u, 0.0)
         u = np.where(behind[..., None], np.array([1.0, 0.0, 0.0]), u)
+        theta = np.where(behind, np.pi, np.where(ok, theta, 0.0))
     return RotationError(u * theta[..., None], u, theta)
 
 

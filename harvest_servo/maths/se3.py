@@ -63,7 +63,7 @@ def twist_transform(R_e: np.ndarray, t_e: np.ndarray) -> np.ndarray:
     """
     R_e = np.asarray(R_e, float)
     t_e = np.asarray(t_e, float)
-    W = np.zeros(R_e.shape[:-2] + (6, 6))
+    W = np.zeros((*R_e.shape[:-2], 6, 6))
     W[..., :3, :3] = R_e
     W[..., :3, 3:] = skew(t_e) @ R_e
     W[..., 3:, 3:] = R_e
@@ -75,7 +75,7 @@ def inverse_twist_transform(R_e: np.ndarray, t_e: np.ndarray) -> np.ndarray:
     R_e = np.asarray(R_e, float)
     t_e = np.asarray(t_e, float)
     Rt = np.swapaxes(R_e, -1, -2)
-    W = np.zeros(R_e.shape[:-2] + (6, 6))
+    W = np.zeros((*R_e.shape[:-2], 6, 6))
     W[..., :3, :3] = Rt
     W[..., :3, 3:] = -Rt @ skew(t_e)
     W[..., 3:, 3:] = Rt

@@ -1,0 +1,111 @@
+"""The citrus loop on a 7-DOF redundant arm (Panda-like DH model) versus the free-flying camera.
+
+The seed's Section 7 scene (fruit 1.94 m from the camera) is outside a Panda's 0.855 m reach, so this
+comparison uses a scene scaled into the Panda workspace with the same structure: the fruit starts 45 deg off the
+optical axis, sways on a 0.4 m stem (``d_c`` = 139 mm, the seed's 140 mm case), the fixed-camera estimate is
+biased by the seed's (10, -8, 150) mm scaled by the distance ratio. Both worlds run the same scene, gains and
+noise seed, so any difference is the arm's doing: joint velocity limits (Franka datasheet), joint position
+limits, damping near singularities and the null-space posture task of
+:class:`~harvest_servo.robots.resolved_rate.ResolvedRateSolver`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from harvest_servo.maths.disturbance_bounds import bounding_gammas
+from harvest_servo.maths.se3 import Pose
+from harvest_servo.maths.so3 import exp_so3
+from harvest_servo.robots.panda import panda
+from harvest_servo.sim.arm_world import ArmCameraWorld, ArmStepInfo, place_arm_for_camera
+from harvest_servo.sim.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
+from harvest_servo.sim.free_camera import FreeCameraWorld
+from harvest_servo.sim.fruit_motion import PendulumSway
+
+ARM_FRUIT = np.array([0.60, 0.15, 0.50])
+ARM_CAM_T0 = np.array([0.30, -0.15, 0.45])
+CAM_IN_FLANGE = Pose(np.eye(3), np.array([0.0, 0.0, 0.05]))
+
+
+def arm_scene_start() -> tuple[np.ndarray, np.ndarray]:
+    """Initial CIH pose: optical axis 45 deg (about base z) away from the fruit direction."""
+    d = ARM_FRUIT - ARM_CAM_T0
+    d = d / np.linalg.norm(d)
+    z_axis = exp_so3(np.array([0.0, 0.0, -np.pi / 4])) @ d
+    x_axis = np.cross([0.0, 0.0, 1.0], z_axis)
+    x_axis /= np.linalg.norm(x_axis)
+    y_axis = np.cross(z_axis, x_axis)
+    return np.stack([x_axis, y_axis, z_axis], 1), ARM_CAM_T0.copy()
+
+
+class BatchedArm:
+    """Adapts :class:`ArmCameraWorld` (one arm) to the loop's batched world interface (B = 1)."""
+
+    def __init__(self, world: ArmCameraWorld) -> None:
+        self.world = world
+        self.infos: list[ArmStepInfo] = []
+
+    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        P = self.world.camera_pose()
+        return P.R[None], P.t[None]
+
+    def apply_camera_twist(self, v_c: np.ndarray, w_c: np.ndarray, dt: float) -> np.ndarray:
+        info = self.world.apply_camera_twist(v_c[0], w_c[0], dt)
+        self.infos.append(info)
+        return info.twist_achieved_c[None]
+
+
+def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> dict[str, Any]:
+    """Robust (bounding gammas) and non-robust runs, free-flying vs Panda, 1 kHz camera."""
+    from harvest_servo.control.gains import GainTable
+    from harvest_servo.experiments.mehta2016 import RunCase, run_metrics
+
+    R0, t0 = arm_scene_start()
+    stem = 0.4
+    motion = PendulumSway(stem)
+    bias = (np.array([10.0, -8.0, 150.0]) * 1e-3) * (np.linalg.norm(ARM_FRUIT - t0) / 1.94)
+    scene = CitrusScene(ARM_FRUIT[None], (ARM_FRUIT + bias)[None], motion, cfg.fruit, 1.0, cfg.z_d,
+                        cfg.pixel_noise_px)
+    cam = cfg.cam
+    image_radius = float(np.hypot(cam.width, cam.height) / 2)
+    r_min = float(np.linalg.norm(ARM_FRUIT - t0) - motion.sweep())
+    gb = bounding_gammas(float(motion.max_speed()), cam.fx, cam.fy, cfg.z_d / cfg.gains.alpha, image_radius, r_min,
+                         cfg.gains.alpha, 1.0, np.pi / 4)
+    chain = panda()
+    q0 = place_arm_for_camera(chain, CAM_IN_FLANGE, Pose(R0, t0))
+    duration = 3.0 if quick else 6.0
+    timing = LoopTiming(dt=1e-3, controller_period=1e-3, camera_period=1e-3, duration_s=duration)
+    out: dict[str, Any] = {"scene": {"fruit_m": ARM_FRUIT.tolist(), "camera_start_m": t0.tolist(),
+                                     "stem_m": stem, "d_c_mm": round(float(motion.sweep()) * 1e3, 1),
+                                     "q0_rad": q0.tolist(), "gammas": gb._asdict()}, "runs": []}
+    traces = {}
+    for controller in ("robust", "nonrobust"):
+        case = RunCase(controller, "bounding", stem, 1000.0, gb)
+        gains = GainTable.stack([cfg.gains.with_gammas(*gb)], [controller == "robust"])
+        for world_name in ("free", "arm"):
+            seed = int(rng.integers(1 << 31)) if world_name == "free" else seed  # same noise for both worlds
+            arm = None
+            if world_name == "free":
+                world: Any = FreeCameraWorld(R0[None], t0[None])
+            else:
+                arm = BatchedArm(ArmCameraWorld(chain, q0, CAM_IN_FLANGE, timing.dt))
+                world = arm
+            tr = run_citrus_loop(world, scene, cam, gains, cfg.supervisor, timing, np.random.default_rng(seed),
+                                 halt_at_proximity=False)
+            assert tr is not None
+            traces[(controller, world_name)] = tr
+            m = run_metrics(tr, 0, cfg, case)
+            m["world"] = world_name
+            if arm is not None:
+                infos = arm.infos
+                qd = np.array([i.qdot for i in infos])
+                m["velocity_limited_fraction"] = float(np.mean([i.velocity_limited for i in infos]))
+                m["position_limit_fraction"] = float(np.mean([i.at_position_limit for i in infos]))
+                m["near_singular_fraction"] = float(np.mean([i.near_singular for i in infos]))
+                m["mean_twist_error"] = float(np.mean([i.tracking_error for i in infos]))
+                m["peak_joint_speed_ratio"] = float(np.max(np.abs(qd) / chain.qdot_max))
+            out["runs"].append(m)
+    out["_traces"] = traces
+    return out
