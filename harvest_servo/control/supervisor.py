@@ -171,10 +171,12 @@ class Supervisor:
         return Phase(int(self.state.phase[0]))
 
     def step(self, m_hat_cih: np.ndarray, detection: CihDetection, proximity: bool = False) -> ServoCommand:
-        m = np.asarray(m_hat_cih, float).reshape(1, 3)
-        p = np.asarray(detection.p_px, float).reshape(1, 2)
+        if np.shape(m_hat_cih) != (3,):
+            raise InvalidParameterError(f"m_hat_cih has shape {np.shape(m_hat_cih)}; expected (3,)")
         if np.shape(detection.p_px) != (2,):
             raise InvalidParameterError(f"detection.p_px has shape {np.shape(detection.p_px)}; expected (2,)")
+        m = np.asarray(m_hat_cih, float).reshape(1, 3)
+        p = np.asarray(detection.p_px, float).reshape(1, 2)
         with np.errstate(all="ignore"):
             a = float(detection.area_px2)
             z_hat = depth_from_area(np.array([a]), self.cam.fx, self.cam.fy, self.fruit, validate=False)

@@ -2,8 +2,8 @@
 
 The ETH image is split into the reachable region ``S_i`` (pixels whose back-projection (1)-(2) gives a tomato
 the arm can reach at the standoff (3) and at the grasp point of stage B) and its complement. Among the ripe
-detections with confidence > 0.8 inside ``S_i`` the one with the lowest ``v_F`` (highest in the image; the plant
-ripens from the top... the seed picks the lowest v coordinate) is the target. When none lies in ``S_i`` but a
+detections with confidence > 0.8 inside ``S_i`` the one with the lowest ``v_F`` (the highest fruit in the image) is the
+target. When none lies in ``S_i`` but a
 ripe, confident tomato is seen outside it, the result asks the vehicle to move (direction and offset in the
 base frame, m); the seed keeps the vehicle still, we return the request as a typed record instead of moving.
 Pixels in px, depths and offsets in m.

@@ -383,3 +383,35 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, np.bool_):
         return bool(x)
     return x
+
+
+def demo(out_dir: Path, seed: int = 0, stem_m: float = 0.4, camera_hz: float = 1000.0,
+         progress: bool = True) -> dict[str, Any]:
+    """The d_c = 140 mm case with the robust (paper and bounding gammas) and non-robust controllers."""
+    from harvest_servo.report import mehta_figures, mehta_report
+
+    cfg = replace(Mehta2016Config(), seed=seed)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    gb = gammas_for(cfg, PendulumSway(stem_m))
+    cases = [RunCase("robust", "paper", stem_m, camera_hz, paper_gammas(cfg.gains)),
+             RunCase("robust", "bounding", stem_m, camera_hz, gb),
+             RunCase("nonrobust", "paper", stem_m, camera_hz, paper_gammas(cfg.gains))]
+    trace = simulate_cases(cfg, cases, camera_hz, np.random.default_rng(seed), progress=progress)
+    runs = [run_metrics(trace, b, cfg, c) for b, c in enumerate(cases)]
+    for r in runs:
+        if r["controller"] == "nonrobust":
+            r["gamma_set"] = "none"
+    names = []
+    for c, g, f in (("robust", "paper", "image_robust_paper.png"), ("robust", "bounding", "image_robust_bounding.png"),
+                    ("nonrobust", "paper", "image_nonrobust.png")):
+        mehta_figures.image_plane(out_dir / f, cfg, cases, trace, c, g, f"{c}, {g} gammas, d_c = 140 mm")
+        names.append(f)
+    mehta_figures.error_plots(out_dir / "rotation_error.png", out_dir / "translation_error.png", cases, trace, stem_m)
+    mehta_figures.trajectory(out_dir / "trajectory.png", cases, trace, stem_m)
+    names += ["rotation_error.png", "translation_error.png", "trajectory.png"]
+    res = {"d_c_mm": runs[0]["d_c_mm"], "camera_hz": camera_hz, "runs": runs, "bounds": bounds_summary(cfg, cfg.gains),
+           "figures": names}
+    (out_dir / "metrics.json").write_text(json.dumps(_jsonable(res), indent=1))
+    (out_dir / "report.md").write_text(mehta_report.render_demo(res))
+    return res

@@ -84,8 +84,8 @@ def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> d
     for controller in ("robust", "nonrobust"):
         case = RunCase(controller, "bounding", stem, 1000.0, gb)
         gains = GainTable.stack([cfg.gains.with_gammas(*gb)], [controller == "robust"])
+        seed = int(rng.integers(1 << 31))  # the same noise draws for both worlds
         for world_name in ("free", "arm"):
-            seed = int(rng.integers(1 << 31)) if world_name == "free" else seed  # same noise for both worlds
             arm = None
             if world_name == "free":
                 world: Any = FreeCameraWorld(R0[None], t0[None])

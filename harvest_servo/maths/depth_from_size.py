@@ -70,7 +70,8 @@ def depth_from_area(area_px: np.ndarray | float, fx: float, fy: float, fruit: Fr
                     validate: bool = True) -> np.ndarray:
     """(5)-(6): estimated depth (m) of a fruit of geometry ``fruit`` whose image area is ``area_px``."""
     d_ix, d_iy = image_axes(area_px, fruit.e, validate=validate)
-    return (fx * fruit.d_ox * d_iy + fy * fruit.d_oy * d_ix) / (2.0 * d_ix * d_iy)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (fx * fruit.d_ox * d_iy + fy * fruit.d_oy * d_ix) / (2.0 * d_ix * d_iy)
 
 
 def area_for_depth(z: np.ndarray | float, fx: float, fy: float, fruit: FruitGeometry, *,

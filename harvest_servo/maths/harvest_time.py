@@ -54,10 +54,10 @@ class SimulatedTimeModel:
     waited out until ``A < tolerance``.
     """
 
-    joint_speed_rad_s: float = math.radians(25.0)
+    joint_speed_rad_s: float = math.radians(15.0)
     lift_speed_m_s: float = 0.06
-    eth_detection_s: float = 1.2
-    eih_settle_s: float = 4.1
+    eth_detection_s: float = 2.0
+    eih_settle_s: float = 4.3
     sway_amplitude_m: float = 0.02
     sway_decay_s: float = 1.5
     sway_tolerance_m: float = 0.003

@@ -87,19 +87,36 @@ def integrate_body_twist(R: np.ndarray, t: np.ndarray, v: np.ndarray, w: np.ndar
     """Exact pose after holding the body twist ``[v, w]`` (body frame, m/s and rad/s) for ``dt`` seconds.
 
     ``(R, t)`` is the pose of the body in the world; batched over a leading dimension. Uses the SE(3)
-    exponential, so a constant twist held over a controller period is integrated without error.
+    exponential, so a constant twist held over a controller period is integrated without error:
+    ``dR = I + A K + B K^2`` and ``dt_body = (I + B K + C K^2) rho`` with ``K = [phi]x``, ``phi = w dt``,
+    ``rho = v dt``, ``A = sin th / th``, ``B = (1 - cos th)/th^2``, ``C = (th - sin th)/th^3``, using
+    ``K^2 = phi phi^T - th^2 I`` (no 3x3 products needed).
     """
     phi = np.asarray(w, float) * dt
     rho = np.asarray(v, float) * dt
-    dR = exp_so3(phi)
-    th = np.linalg.norm(phi, axis=-1)[..., None, None]
-    K = skew(phi)
-    # V = I + (1-cos)/th^2 K + (th - sin)/th^3 K^2
-    a = 0.5 * sinc(th / 2.0) ** 2
-    c = np.where(th > 1e-4, (th - np.sin(th)) / np.where(th > 1e-4, th, 1.0) ** 3, 1.0 / 6.0 - th**2 / 120.0)
-    V = np.broadcast_to(np.eye(3), K.shape) + a * K + c * (K @ K)
-    dt_body = (V @ rho[..., None])[..., 0]
-    t_new = t + (R @ dt_body[..., None])[..., 0]
+    th2 = np.sum(phi * phi, axis=-1)
+    th = np.sqrt(th2)
+    A = sinc(th)
+    Bc = 0.5 * sinc(th / 2.0) ** 2
+    small = th < 1e-3
+    C = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / np.where(small, 1.0, th) ** 3)
+    px, py, pz = phi[..., 0], phi[..., 1], phi[..., 2]
+    dR = Bc[..., None, None] * (phi[..., :, None] * phi[..., None, :])
+    diag = 1.0 - Bc * th2
+    dR[..., 0, 0] += diag
+    dR[..., 1, 1] += diag
+    dR[..., 2, 2] += diag
+    dR[..., 0, 1] -= A * pz
+    dR[..., 0, 2] += A * py
+    dR[..., 1, 0] += A * pz
+    dR[..., 1, 2] -= A * px
+    dR[..., 2, 0] -= A * py
+    dR[..., 2, 1] += A * px
+    cr = np.stack([py * rho[..., 2] - pz * rho[..., 1], pz * rho[..., 0] - px * rho[..., 2],
+                   px * rho[..., 1] - py * rho[..., 0]], -1)
+    pr = np.sum(phi * rho, axis=-1)
+    dt_body = rho + Bc[..., None] * cr + C[..., None] * (phi * pr[..., None] - th2[..., None] * rho)
+    t_new = t + np.einsum("...ij,...j->...i", R, dt_body)
     return R @ dR, t_new
 
 

@@ -56,7 +56,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
         for Ri, thi in zip(Rn, np.atleast_1d(th[near_pi] if R.ndim > 2 else th), strict=True):
             B = (Ri + Ri.T) / 2.0 - np.cos(thi) * np.eye(3)
             k = int(np.argmax(np.diag(B)))
-            u = B[:, k] / np.sqrt(max(B[k, k], 1e-300))
+            u = B[:, k] / max(float(np.linalg.norm(B[:, k])), 1e-300)
             vee_i = np.array([Ri[2, 1] - Ri[1, 2], Ri[0, 2] - Ri[2, 0], Ri[1, 0] - Ri[0, 1]])
             if u @ vee_i < 0:
                 u = -u

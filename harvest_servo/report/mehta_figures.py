@@ -8,10 +8,10 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from harvest_servo.control.records import Phase  # noqa: E402
+from harvest_servo.control.records import Phase
 
 
 def _idx(cases: list[Any], controller: str, gamma_set: str, stem: float) -> int | None:

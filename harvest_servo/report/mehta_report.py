@@ -121,14 +121,16 @@ def render(m: dict[str, Any]) -> str:
     L.append("(51) drops the constant of (45); `cycle_time_bound_rigorous_s` applies the comparison lemma.\n")
     for hz in sorted({r["camera_hz"] for r in runs}, reverse=True):
         L.append(f"## Robust vs non-robust at {hz:g} Hz\n")
-        L.append("| d_c (mm) | gammas | controller | gamma_p (px/s) | max d_p (px/s) | steady RMS (px) | steady peak (px) "
-                 "| depth RMS (mm) | final depth err (mm) | t_fov (s) | t_depth (s) | t_cycle (s) | reached |")
+        L.append("| d_c (mm) | gammas | controller | gamma_p (px/s) | max d_p (px/s) | steady RMS (px) "
+                 "| steady peak (px) | depth RMS (mm) | final depth err (mm) | t_fov (s) | t_depth (s) "
+                 "| t_cycle (s) | reached |")
         L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         for r in sorted(_sel(runs, camera_hz=hz), key=lambda r: (r["d_c_mm"], r["gamma_set"], r["controller"])):
             L.append(f"| {r['d_c_mm']:.0f} | {r['gamma_set']} | {r['controller']} | "
                      f"{_fmt(r['gamma_p_px_s'], 0) if r['controller'] == 'robust' else '—'} | "
                      f"{_fmt(r['max_dp_px_s'], 0)} | {_fmt(r['steady_rms_px'], 1)} | {_fmt(r['steady_peak_px'], 1)} | "
-                     f"{_fmt(r['steady_depth_rms_mm'], 1)} | {_fmt(r['final_depth_error_mm'], 1)} | {_fmt(r['t_fov_s'])} | "
+                     f"{_fmt(r['steady_depth_rms_mm'], 1)} | {_fmt(r['final_depth_error_mm'], 1)} | "
+                     f"{_fmt(r['t_fov_s'])} | "
                      f"{_fmt(r['t_depth_s'])} | {_fmt(r['t_cycle_s'])} | {_fmt(r['reached'])} |")
         L.append("")
     L.append("## Section 7 claims\n")
@@ -165,3 +167,18 @@ def render(m: dict[str, Any]) -> str:
         L.append(f"![{f}]({f})")
     L.append("")
     return "\n".join(L)
+
+
+def render_demo(res: dict[str, Any]) -> str:
+    L = [f"# harvest-servo demo: Mehta 2016, d_c = {res['d_c_mm']:.0f} mm, {res['camera_hz']:g} Hz\n",
+         "| controller | gammas | gamma_p (px/s) | max d_p (px/s) | steady RMS (px) | steady peak (px) | t_fov (s) "
+         "| t_depth (s) | reached |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in res["runs"]:
+        L.append(f"| {r['controller']} | {r['gamma_set']} | {_fmt(r['gamma_p_px_s'], 0)} | {_fmt(r['max_dp_px_s'], 0)} "
+                 f"| {_fmt(r['steady_rms_px'], 2)} | {_fmt(r['steady_peak_px'], 1)} | {_fmt(r['t_fov_s'])} | "
+                 f"{_fmt(r['t_depth_s'])} | {_fmt(r['reached'])} |")
+    b = res["bounds"]
+    L.append(f"\nUltimate bounds: e_omega_inf = {b['e_omega_inf_rad']:.3f} rad, e_v1_inf = {b['e_v1_inf_px']:.2f} px, "
+             f"e_v2_inf = {b['e_v2_inf_mm']:.2f} mm; cycle-time bound {b['cycle_time_bound_s']:.2f} s.\n")
+    L += [f"![{f}]({f})" for f in res["figures"]]
+    return "\n".join(L) + "\n"

@@ -51,7 +51,7 @@ class SingularConfigurationError(UnreachableTargetError):
 class ScaraGeometry:
     """Nominal (or true) kinematic parameters. Lengths in m, angles in rad."""
 
-    link_lengths_m: tuple[float, float, float] = (0.25, 0.20, 0.08)
+    link_lengths_m: tuple[float, float, float] = (0.28, 0.22, 0.08)
     lift_range_m: tuple[float, float] = (0.25, 0.85)
     joint_limits_rad: tuple[tuple[float, float], ...] = (
         (-170 * _DEG, 170 * _DEG), (-150 * _DEG, 150 * _DEG), (-170 * _DEG, 170 * _DEG))
@@ -211,26 +211,26 @@ class DislocationSources:
     """Every dislocation source the seed names, with defaults for a self-built hobby-servo arm.
 
     servo_resolution_rad: dead band of each revolute servo; a command closer than this to the current shaft
-        angle does not move it (0.8 deg: ~4.5 us of a 1000 us / 180 deg hobby servo, between Servo.write's
-        1 deg step and the 5 us dead band of an MG996R-class servo).
+        angle does not move it (1.2 deg: Arduino ``Servo.write`` takes whole degrees and an MG996R-class servo
+        adds a ~5 us = 0.9 deg dead band).
     backlash_rad: gear play of each revolute joint (0.3 deg).
-    joint_offset_rad: zero-position errors of q1..q3 (servo-horn spline and homing, ~2 deg).
+    joint_offset_rad: zero-position errors of q1..q3 (servo-horn spline and homing, 2-3 deg).
     link_length_error_m: true minus nominal l1..l3 (3D-printed / aluminium links, a few mm).
     lift_offset_m, lift_step_m: lift homing error and stepper/lead-screw resolution.
-    eth_rotation_error_rad: rotation vector of the ETH extrinsic error (IMU-based pose calibration, ~1-2 deg).
+    eth_rotation_error_rad: rotation vector of the ETH extrinsic error (IMU-based pose calibration, 1.5-3 deg).
     eth_translation_error_m: ETH extrinsic translation error.
     eih_yaw_error_rad: error of the EIH mount angle ``^F R_E`` about the shared optical axis.
     depth_noise_*: ETH depth noise ``sigma_z = base + quad z^2`` (stereo error grows with range squared).
     eth_pixel_noise_px / eih_pixel_noise_px: centroid noise of the two detectors.
     """
 
-    servo_resolution_rad: float = 0.8 * _DEG
+    servo_resolution_rad: float = 1.2 * _DEG
     backlash_rad: float = 0.3 * _DEG
-    joint_offset_rad: tuple[float, float, float] = (1.5 * _DEG, -2.0 * _DEG, 1.2 * _DEG)
+    joint_offset_rad: tuple[float, float, float] = (2.5 * _DEG, -3.0 * _DEG, 2.0 * _DEG)
     link_length_error_m: tuple[float, float, float] = (0.003, -0.004, 0.002)
     lift_offset_m: float = 0.012
     lift_step_m: float = 0.0002
-    eth_rotation_error_rad: tuple[float, float, float] = (1.5 * _DEG, -1.0 * _DEG, 1.5 * _DEG)
+    eth_rotation_error_rad: tuple[float, float, float] = (3.0 * _DEG, -1.5 * _DEG, 2.0 * _DEG)
     eth_translation_error_m: tuple[float, float, float] = (0.012, -0.008, 0.015)
     eih_yaw_error_rad: float = 1.5 * _DEG
     depth_noise_base_m: float = 0.002

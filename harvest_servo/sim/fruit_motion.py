@@ -57,18 +57,20 @@ class PendulumSway:
         # d/dt [r c s, r s s, -r c] with th_p = th_z = th
         return np.stack([r * thd * (c * c - s * s), r * thd * 2 * s * c, r * thd * s], -1)
 
+    def _period_samples(self, samples: int) -> np.ndarray:
+        shape = np.broadcast_shapes(np.shape(self.r), np.shape(self.amplitude), np.shape(self.omega),
+                                    np.shape(self.phase))
+        frac = np.linspace(0.0, 1.0, samples).reshape((samples,) + (1,) * len(shape))
+        return frac * (2 * np.pi / np.maximum(np.asarray(self.omega, float), 1e-12))
+
     def max_speed(self, samples: int = 4096) -> np.ndarray:
         """Largest fruit speed over a period (m/s), per trial."""
-        om = np.maximum(np.asarray(self.omega, float), 1e-12)
-        t = np.linspace(0.0, 1.0, samples)[:, None] * (2 * np.pi / om)
-        v = self.velocity(t if np.ndim(om) else t[:, 0])
+        v = self.velocity(self._period_samples(samples))
         return np.max(np.linalg.norm(v, axis=-1), axis=0)
 
     def sweep(self, samples: int = 2048) -> np.ndarray:
         """``d_c``: the largest distance between two fruit positions over a period (m), per trial."""
-        om = np.maximum(np.asarray(self.omega, float), 1e-12)
-        t = np.linspace(0.0, 1.0, samples)[:, None] * (2 * np.pi / om)
-        P = self._P(t if np.ndim(om) else t[:, 0])  # (S, [B,] 3)
+        P = self._P(self._period_samples(samples))  # (S, [B,] 3)
         # the path is symmetric about the equilibrium: its diameter is twice the largest excursion
         eq = np.stack([np.zeros_like(np.asarray(self.r, float))] * 2 + [-np.asarray(self.r, float)], -1)
         return 2.0 * np.max(np.linalg.norm(P - eq, axis=-1), axis=0)
