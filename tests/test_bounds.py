@@ -3,10 +3,12 @@ import math
 import numpy as np
 import pytest
 
-from harvest_servo.control.gains import MEHTA_SIMULATION as g
+from harvest_servo.control.gains import MEHTA_SIMULATION
 from harvest_servo.errors import InvalidParameterError
 from harvest_servo.maths import citrus_bounds as cb
 from harvest_servo.maths.disturbance_bounds import bounding_gammas
+
+g = MEHTA_SIMULATION
 
 
 def test_ultimate_bounds_exact():

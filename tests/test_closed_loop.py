@@ -7,7 +7,13 @@ import pytest
 
 from harvest_servo.errors import InvalidParameterError
 from harvest_servo.experiments.mehta2016 import (
-    Mehta2016Config, RunCase, gammas_for, paper_gammas, run_metrics, simulate_cases)
+    Mehta2016Config,
+    RunCase,
+    gammas_for,
+    paper_gammas,
+    run_metrics,
+    simulate_cases,
+)
 from harvest_servo.sim.citrus_loop import LoopTiming
 from harvest_servo.sim.fruit_motion import PendulumSway
 

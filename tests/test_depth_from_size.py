@@ -5,7 +5,13 @@ from hypothesis import strategies as st
 
 from harvest_servo.errors import InvalidMeasurementError
 from harvest_servo.maths.depth_from_size import (
-    CITRUS, FruitGeometry, area_for_depth, depth_from_area, image_axes, projected_area)
+    CITRUS,
+    FruitGeometry,
+    area_for_depth,
+    depth_from_area,
+    image_axes,
+    projected_area,
+)
 
 
 @given(st.floats(0.05, 5.0))
