@@ -15,7 +15,7 @@ def test_reproduce_mehta_quick(tmp_path):
     assert {r["controller"] for r in m["runs"]} == {"robust", "nonrobust"}
     for k in ("e_omega_inf_rad", "e_v1_inf_px", "e_v2_inf_mm", "cycle_time_bound_s"):
         assert m["bounds"][k] is not None
-    assert m["robustness"]["B13"] and m["robustness"]["B15"]
+    assert [s["figure"] for s in m["robustness"]] == ["B13", "B14", "B15"]
     report = (out / "report.md").read_text()
     assert "matched" in report or "deviating" in report
     for f in m["figures"]:

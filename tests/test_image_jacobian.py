@@ -91,3 +91,19 @@ def test_rotation_error_edge_cases():
     assert np.isclose(back.theta, np.pi) and np.isclose(np.linalg.norm(back.u), 1)
     batch = rotation_error(np.array([[0, 0, 1.0], [1.0, 0, 0]]))
     assert np.isclose(batch.theta[1], np.pi / 2)
+
+
+def test_L_w_is_the_jacobian_of_the_angle_axis_error():
+    """(10)-(11): for a rotation error theta u = log(R), d(theta u)/dt = L_w w under R <- exp(w dt) R."""
+    from harvest_servo.maths.so3 import exp_so3, log_so3
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        e0 = rng.normal(size=3)
+        e0 *= rng.uniform(0.1, 2.5) / np.linalg.norm(e0)
+        R0 = exp_so3(e0)
+        w = rng.normal(size=3)
+        h = 1e-6
+        fd = (log_so3(exp_so3(w * h) @ R0) - log_so3(exp_so3(-w * h) @ R0)) / (2 * h)
+        th = np.linalg.norm(e0)
+        np.testing.assert_allclose(fd, L_w(e0 / th, th) @ w, rtol=1e-5, atol=1e-7)

@@ -56,7 +56,7 @@ class IbvsStep(NamedTuple):
     k: int
     error_px: np.ndarray | None
     u_px: np.ndarray
-    command_B: np.ndarray
+    command_B: np.ndarray  # noqa: N815 (base-frame suffix)
 
 
 @dataclass(frozen=True)

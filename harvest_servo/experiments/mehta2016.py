@@ -239,7 +239,7 @@ def build_cases(cfg: Mehta2016Config, camera_hz: float) -> list[RunCase]:
     return cases
 
 
-def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> dict[str, Any]:
+def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> list[dict[str, Any]]:
     """Appendix B.1 sweeps (B.13)-(B.15): true image position after rotation/translation control."""
     from harvest_servo.maths import partial_detection as pd
 
@@ -286,10 +286,14 @@ def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> dict[str, Any]:
                 rows.append({"gamma_z": gz, "gamma_xy": float(gx), "p_true": p_t.tolist(),
                              "lateral_mm": float(np.hypot(m[0], m[1]) * 1e3), "z_mm": float(m[2] * 1e3)})
         b15[f"{alpha:g}"] = rows
-    return {"B13": {"gamma_z": gz_grid.tolist(), "p_true_by_depth_m": b13},
-            "B14": {"gamma_xy": gxy_grid.tolist(), "gamma_z": 1.2, "p_true_by_depth_m": b14},
-            "B15": b15, "e_omega_inf_rad": e_w_inf, "principal_point": cam.principal_point.tolist(),
-            "image_size": [cam.width, cam.height]}
+    common = {"e_omega_inf_rad": e_w_inf, "e_v1_inf_px": e_v1_inf, "e_v2_inf_mm": e_v2_inf * 1e3,
+              "principal_point": cam.principal_point.tolist(), "image_size": [cam.width, cam.height]}
+    return [
+        {"figure": "B13", "sweep": "gamma_z", "values": gz_grid.tolist(), "p_true_by_range_m": b13, **common},
+        {"figure": "B14", "sweep": "gamma_xy", "values": gxy_grid.tolist(), "gamma_z": 1.2,
+         "p_true_by_range_m": b14, **common},
+        {"figure": "B15", "sweep": "gamma_xy x gamma_z x alpha", "by_alpha": b15, **common},
+    ]
 
 
 def reproduce(out_dir: Path, quick: bool = False, seed: int = 0, with_arm: bool = True,

@@ -55,8 +55,8 @@ class EventResult:
     iterations: int
     converged: bool
     errors_px: list[np.ndarray] = field(default_factory=list)
-    positions_B: list[np.ndarray] = field(default_factory=list)
-    commands_B: list[np.ndarray] = field(default_factory=list)
+    positions_B: list[np.ndarray] = field(default_factory=list)  # noqa: N815 (base frame)
+    commands_B: list[np.ndarray] = field(default_factory=list)  # noqa: N815 (base frame)
     time_eq11_s: float = 0.0
     time_sim_s: float = 0.0
     t0_sim_s: float = 0.0

@@ -34,15 +34,18 @@ def rotation_error(m_hat: np.ndarray) -> RotationError:
     the camera) the cross product vanishes; the axis is then taken as the camera x-axis.
     """
     m = np.asarray(m_hat, float)
-    r = np.sqrt(np.sum(m * m, axis=-1))
     mz = m[..., 2]
-    # n x z_hat = [n_y, -n_x, 0]; |n x z_hat| = sin(theta)
-    c = np.stack([m[..., 1], -m[..., 0], np.zeros_like(mz)], -1)
-    s = np.sqrt(m[..., 0] ** 2 + m[..., 1] ** 2)
+    # n x z_hat = [n_y, -n_x, 0] / r; |n x z_hat| = sin(theta)
+    c = np.zeros_like(m)
+    c[..., 0] = m[..., 1]
+    c[..., 1] = -m[..., 0]
+    s = np.hypot(m[..., 0], m[..., 1])
     theta = np.arctan2(s, mz)
-    ok = s > 1e-12 * np.maximum(r, 1e-300)
-    u = c / np.where(ok, s, 1.0)[..., None]
-    if not np.all(ok):
+    ok = s > 1e-12 * np.abs(mz)
+    if np.all(ok):
+        u = c / s[..., None]
+    else:
+        u = c / np.where(ok, s, 1.0)[..., None]
         behind = ~ok & (mz < 0)
         u = np.where(ok[..., None], u, 0.0)
         u = np.where(behind[..., None], np.array([1.0, 0.0, 0.0]), u)

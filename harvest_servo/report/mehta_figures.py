@@ -123,19 +123,20 @@ def trajectory(path: Path, cases: list[Any], trace: Any, stem: float, gamma_set:
     plt.close(fig)
 
 
-def appendix(out: Path, rob: dict[str, Any]) -> list[str]:
+def appendix(out: Path, sweeps: list[dict[str, Any]]) -> list[str]:
     names = []
-    pp = np.array(rob["principal_point"])
-    for key, xkey, fname, xl in (("B13", "gamma_z", "figB13_depth_uncertainty.png", "gamma_z"),
-                                 ("B14", "gamma_xy", "figB14_centroid_uncertainty.png", "gamma_x = gamma_y")):
+    rob = {s["figure"]: s for s in sweeps}
+    pp = np.array(rob["B13"]["principal_point"])
+    for key, fname, xl in (("B13", "figB13_depth_uncertainty.png", "gamma_z"),
+                           ("B14", "figB14_centroid_uncertainty.png", "gamma_x = gamma_y")):
         d = rob[key]
-        x = np.array(d[xkey])
+        x = np.array(d["values"])
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-        for z, pts in d["p_true_by_depth_m"].items():
+        for z, pts in d["p_true_by_range_m"].items():
             P = np.array(pts)
-            axes[0].plot(P[:, 0], P[:, 1], "o-", ms=3, label=f"z_true = {float(z) * 1e3:.0f} mm")
+            axes[0].plot(P[:, 0], P[:, 1], "o-", ms=3, label=f"CIH range to estimate = {float(z) * 1e3:.0f} mm")
             axes[1].plot(x, np.linalg.norm(pp - P, axis=1), "o-", ms=3, label=f"{float(z) * 1e3:.0f} mm")
-        w, h = rob["image_size"]
+        w, h = d["image_size"]
         axes[0].add_patch(plt.Rectangle((0, 0), w, h, fill=False, color="k"))
         axes[0].set_xlabel("u (px)")
         axes[0].set_ylabel("v (px)")
@@ -148,7 +149,7 @@ def appendix(out: Path, rob: dict[str, Any]) -> list[str]:
         plt.close(fig)
         names.append(fname)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for alpha, rows in rob["B15"].items():
+    for alpha, rows in rob["B15"]["by_alpha"].items():
         for gz in sorted({r["gamma_z"] for r in rows}):
             sel = [r for r in rows if r["gamma_z"] == gz]
             gx = [r["gamma_xy"] for r in sel]

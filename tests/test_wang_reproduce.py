@@ -1,0 +1,77 @@
+"""Reproduction (quick mode) and the CLI paths of the Wang et al. experiments."""
+
+import argparse
+import json
+
+import pytest
+
+from harvest_servo import cli_wang
+from harvest_servo.experiments.wang import reproduce
+
+
+def _parser():
+    parser = argparse.ArgumentParser(prog="harvest-servo")
+    sub = parser.add_subparsers()
+    an = sub.add_parser("analyze").add_subparsers()
+    cli_wang.add_analyze_parser(an)
+    rp = sub.add_parser("reproduce").add_subparsers()
+    cli_wang.add_reproduce_parser(rp)
+    return parser
+
+
+def test_cli_analyze_json(capsys):
+    ns = _parser().parse_args(["analyze", "dual-camera-gain", "--f-eth", "390", "--f-eih", "500",
+                               "--z-eth", "0.56", "0.68", "--z-eih", "0.16", "0.18", "--json"])
+    assert ns.func(ns) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d) == {"stable", "optimal", "cases"}
+    assert d["optimal"] == pytest.approx([0.1835, 0.2507], abs=5e-4)
+    assert d["stable"][0] == 0.0 and d["stable"][1] == pytest.approx(0.367, abs=1e-3)
+
+
+def test_cli_analyze_bad_input_exit_code(capsys):
+    ns = _parser().parse_args(["analyze", "dual-camera-gain", "--f-eth", "-3", "--f-eih", "500", "--json"])
+    assert ns.func(ns) == 2
+    assert "f_eth_px" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def quick_metrics(tmp_path_factory):
+    out = tmp_path_factory.mktemp("wang")
+    return out, reproduce(out, quick=True, seed=0)
+
+
+def test_reproduce_quick_writes_outputs(quick_metrics):
+    out, m = quick_metrics
+    assert (out / "metrics.json").exists() and (out / "report.md").exists()
+    assert all((out / f).exists() for f in m["figures"]) and len(m["figures"]) >= 4
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved["campaign"]["n_events"] == m["campaign"]["n_events"]
+    report = (out / "report.md").read_text()
+    assert "68.4" in report and "0.1835" in report and "matched" in report
+
+
+def test_reproduce_quick_content(quick_metrics):
+    _, m = quick_metrics
+    gs = {r["gain"]: r for r in m["gain_study"]}
+    assert gs[0.2]["converged"] and gs[0.1]["converged"]
+    assert gs[0.1]["iterations"] > gs[0.2]["iterations"]
+    assert gs[0.2]["damping"] == "critical" and gs[0.1]["damping"] == "over"
+    assert gs[0.5]["damping"] in ("under", "unstable")
+    ev = m["events"]
+    on, off = ev["iterations_with_compensation"], ev["iterations_without_compensation"]
+    assert len(on) == 7 and on[0] == off[0]
+    assert sum(on[1:5]) < sum(off[1:5])
+    cp = m["campaign"]
+    assert 0.0 < cp["success_rate"] < 1.0
+    assert set(cp["failures"]) >= {"pedicel_occlusion", "gripper_motion", "gripping_foreign_objects", "hardware"}
+    n_fail = sum(cp["failures"].values())
+    assert n_fail == round(cp["n_events"] * (1 - cp["success_rate"]))
+    assert cp["mean_iterations_first_event"] >= 1.0
+
+
+def test_cli_reproduce(tmp_path, capsys):
+    ns = _parser().parse_args(["reproduce", "wang", "--out", str(tmp_path), "--quick", "--seed", "1"])
+    assert ns.func(ns) == 0
+    assert (tmp_path / "metrics.json").exists()
+    assert "success" in capsys.readouterr().out
