@@ -20,7 +20,7 @@ import json
 import math
 import pathlib
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import Any
 
@@ -240,10 +240,13 @@ def comparison(metrics: dict[str, Any]) -> list[dict[str, Any]]:
                  "verdict": _verdict(abs(opt[0] - 0.1835) < 5e-4 and abs(opt[1] - 0.2507) < 5e-4),
                  "why": f"the seed gives no focal lengths; f_F = {ga['f_eth_px']:g} px, f_E = {ga['f_eih_px']:g} px "
                         "reproduce it (only the ratio f_E/f_F matters)"})
+    z_f, z_e = float(np.mean(ga["z_eth_range_m"])), float(np.mean(ga["z_eih_range_m"]))
+    m_mid = ga["f_eih_px"] * z_f / (ga["f_eth_px"] * z_e)
     for rec in gs:
         g = f"{rec['gain']:g}"
         pi, pd = PAPER["gain_study_iterations"][g], PAPER["gain_study_damping"][g]
-        why = "same class" if rec["damping"] == pd else (
+        why = (f"same damping class; with m ~ {m_mid:.2f} the pole of (17) is 1 - s m = {1 - rec['gain'] * m_mid:.2f}, "
+               "so fewer iterations than the seed's hardware needed") if rec["damping"] == pd else (
             f"s = {g} is outside the stable interval (0, {ga['stable'][1]:.3f}) of the seed's own analysis: "
             "the linear model (17) diverges and the target leaves the EIH view" if rec["damping"] == "unstable"
             else "realized pole differs from the seed's robot")
@@ -306,6 +309,12 @@ def run(quick: bool = False, seed: int = 0, setup: WangSetup | None = None,
             "leaf_count_mean": setup.plant.leaf_count_mean,
         },
     }
+    coarse = WangSetup(geometry=setup.geometry, dislocation=replace(setup.dislocation,
+                                                                    servo_resolution_rad=math.radians(2.5)),
+                       rig=setup.rig, plant=setup.plant, time_model=setup.time_model, gain=setup.gain,
+                       max_iterations=setup.max_iterations)
+    metrics["campaign_coarse_servo_2p5deg"] = campaign(coarse, n_events=n_campaign // 2, seed=seed + 1,
+                                                       progress=progress)
     metrics["comparison"] = comparison(metrics)
     return metrics
 

@@ -140,7 +140,7 @@ def run_event(world: TomatoWorld, config: DualCameraIbvsConfig, compensation: Cu
             break
         if step.status is IbvsStatus.UNREACHABLE:
             res.iterations = k
-            res.reason = f"correction at k={k} leaves the workspace"
+            res.reason = f"correction leaves the workspace at k={k}"
             break
         if k >= max_iterations:
             res.iterations = k

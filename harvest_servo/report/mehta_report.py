@@ -80,7 +80,10 @@ def evaluate_claims(m: dict[str, Any]) -> list[dict[str, Any]]:
         ok_tc = [x for x in tc if x is not None]
         add("Remark 3: the cycle time does not depend on the fruit motion", g,
             len(ok_tc) == len(tc) and (max(ok_tc) - min(ok_tc)) <= 0.25 * (sum(ok_tc) / len(ok_tc)),
-            "t_cycle = " + ", ".join(_fmt(x) for x in tc) + " s", "the time to settle grows with d_c")
+            "t_cycle = " + ", ".join(_fmt(x) for x in tc) + " s",
+            (f"t_cycle spans {min(ok_tc):.2f}-{max(ok_tc):.2f} s across d_c (with bounding gammas the robust terms "
+             "grow with the motion and speed the approach up)") if len(ok_tc) == len(tc) and ok_tc else
+            "some runs never settle inside B_b")
         slow = sorted(_sel(runs, controller="robust", gamma_set=g, camera_hz=hz_min), key=lambda r: r["d_c_mm"])
         add(f"no high-frequency image feedback needed ({hz_min:g} Hz as good as {hz_max:g} Hz within 2x)", g,
             all(s_["steady_rms_px"] <= 2 * max(f_["steady_rms_px"], 1.0) and s_["reached"] == f_["reached"]

@@ -178,6 +178,11 @@ def write_report(out_dir: pathlib.Path, metrics: dict[str, Any]) -> pathlib.Path
               f"- failures: {cp['failures']}; other: {cp['other_reasons']}",
               f"- pedicel failures by iteration: {cp['pedicel_failures_by_iteration']}",
               f"- events with a leaf collision: {cp['leaf_collision_events']}", ""]
+    cc = m.get("campaign_coarse_servo_2p5deg")
+    if cc:
+        lines += ["### Sensitivity: a coarser servo (2.5 deg dead band)", "",
+                  f"success {100 * cc['success_rate']:.1f} % of {cc['n_events']}, first-event iterations "
+                  f"{cc['mean_iterations_first_event']:.2f}, failures {cc['failures']}", ""]
     for f in m.get("figures", []):
         lines.append(f"![{f}]({f})")
     p = pathlib.Path(out_dir) / "report.md"
