@@ -12,7 +12,7 @@ from harvest_servo.errors import HarvestServoError
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from harvest_servo.experiments.mehta2016 import demo
+    from harvest_servo.report.mehta_output import demo
 
     res = demo(Path(args.out), seed=args.seed, progress=not args.no_progress)
     print(f"Mehta 2016, d_c = {res['d_c_mm']:.0f} mm, {res['camera_hz']:g} Hz camera, seed {args.seed}")
@@ -30,7 +30,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _reproduce_mehta(args: argparse.Namespace) -> int:
-    from harvest_servo.experiments.mehta2016 import reproduce
+    from harvest_servo.report.mehta_output import reproduce
 
     m = reproduce(Path(args.out), quick=args.quick, seed=args.seed, with_arm=not args.no_arm,
                   progress=not args.no_progress)

@@ -54,7 +54,7 @@ def add_analyze_parser(subparsers: argparse._SubParsersAction) -> argparse.Argum
 
 
 def _reproduce(ns: argparse.Namespace) -> int:
-    from harvest_servo.experiments.wang import reproduce
+    from harvest_servo.report.wang_figures import reproduce
 
     try:
         m = reproduce(pathlib.Path(ns.out), quick=ns.quick, seed=ns.seed)

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from harvest_servo import cli_wang
-from harvest_servo.experiments.wang import reproduce
+from harvest_servo.report.wang_figures import reproduce
 
 
 def _parser():

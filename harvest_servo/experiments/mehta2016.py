@@ -17,11 +17,9 @@ at camera (= controller) rates 1000, 100 and 30 Hz.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -296,15 +294,13 @@ def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> list[dict[str, Any]
     ]
 
 
-def reproduce(out_dir: Path, quick: bool = False, seed: int = 0, with_arm: bool = True,
-              progress: bool = True) -> dict[str, Any]:
-    """Run the reproduction, write ``metrics.json``, ``report.md`` and the figures into ``out_dir``."""
-    from harvest_servo.report import mehta_figures, mehta_report
+def run(quick: bool = False, seed: int = 0, with_arm: bool = True, progress: bool = True
+        ) -> tuple[dict[str, Any], dict[float, tuple[list[RunCase], Trace]], Mehta2016Config]:
+    """Run the whole reproduction (no I/O): the metrics dict, the traces per camera rate, the configuration."""
+    from harvest_servo.experiments.mehta2016_claims import evaluate_claims
 
     cfg = Mehta2016Config.quick() if quick else Mehta2016Config()
     cfg = replace(cfg, seed=seed)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     runs: list[dict[str, Any]] = []
@@ -326,20 +322,15 @@ def reproduce(out_dir: Path, quick: bool = False, seed: int = 0, with_arm: bool 
         "runs": runs,
         "bounds": bounds_summary(cfg, cfg.gains),
         "robustness": appendix_b(cfg, quick),
+        "gain_design": gain_design_check(cfg, rng, quick),
     }
-    # the bounds under the bounding gammas do not change (33), (41), (47): they depend on k and eps only.
-    metrics["gain_design"] = gain_design_check(cfg, rng, quick)
     if with_arm:
         from harvest_servo.experiments.mehta2016_arm import arm_comparison
 
         metrics["arm"] = arm_comparison(cfg, np.random.default_rng(seed + 1), quick=quick)
-    metrics["claims"] = mehta_report.evaluate_claims(metrics)
+    metrics["claims"] = evaluate_claims(metrics)
     metrics["wall_time_s"] = time.perf_counter() - t0
-    figs = mehta_figures.write_all(out_dir, cfg, traces, metrics)
-    metrics["figures"] = figs
-    (out_dir / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=1))
-    (out_dir / "report.md").write_text(mehta_report.render(metrics))
-    return metrics
+    return metrics, traces, cfg
 
 
 def gain_design_check(cfg: Mehta2016Config, rng: np.random.Generator, quick: bool) -> dict[str, Any]:
@@ -369,16 +360,16 @@ def gain_design_check(cfg: Mehta2016Config, rng: np.random.Generator, quick: boo
 def _config_dict(cfg: Mehta2016Config) -> dict[str, Any]:
     d = asdict(cfg)
     d["gains_si"] = cfg.gains.to_dict()
-    return _jsonable(d)
+    return jsonable(d)
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, (np.floating, float)):
         v = float(x)
         return v if math.isfinite(v) else None
@@ -389,14 +380,10 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def demo(out_dir: Path, seed: int = 0, stem_m: float = 0.4, camera_hz: float = 1000.0,
-         progress: bool = True) -> dict[str, Any]:
-    """The d_c = 140 mm case with the robust (paper and bounding gammas) and non-robust controllers."""
-    from harvest_servo.report import mehta_figures, mehta_report
-
+def demo_run(seed: int = 0, stem_m: float = 0.4, camera_hz: float = 1000.0, progress: bool = True
+             ) -> tuple[dict[str, Any], list[RunCase], Trace, Mehta2016Config]:
+    """The d_c = 140 mm case with the robust (paper and bounding gammas) and non-robust controllers (no I/O)."""
     cfg = replace(Mehta2016Config(), seed=seed)
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     gb = gammas_for(cfg, PendulumSway(stem_m))
     cases = [RunCase("robust", "paper", stem_m, camera_hz, paper_gammas(cfg.gains)),
              RunCase("robust", "bounding", stem_m, camera_hz, gb),
@@ -406,16 +393,5 @@ def demo(out_dir: Path, seed: int = 0, stem_m: float = 0.4, camera_hz: float = 1
     for r in runs:
         if r["controller"] == "nonrobust":
             r["gamma_set"] = "none"
-    names = []
-    for c, g, f in (("robust", "paper", "image_robust_paper.png"), ("robust", "bounding", "image_robust_bounding.png"),
-                    ("nonrobust", "paper", "image_nonrobust.png")):
-        mehta_figures.image_plane(out_dir / f, cfg, cases, trace, c, g, f"{c}, {g} gammas, d_c = 140 mm")
-        names.append(f)
-    mehta_figures.error_plots(out_dir / "rotation_error.png", out_dir / "translation_error.png", cases, trace, stem_m)
-    mehta_figures.trajectory(out_dir / "trajectory.png", cases, trace, stem_m)
-    names += ["rotation_error.png", "translation_error.png", "trajectory.png"]
-    res = {"d_c_mm": runs[0]["d_c_mm"], "camera_hz": camera_hz, "runs": runs, "bounds": bounds_summary(cfg, cfg.gains),
-           "figures": names}
-    (out_dir / "metrics.json").write_text(json.dumps(_jsonable(res), indent=1))
-    (out_dir / "report.md").write_text(mehta_report.render_demo(res))
-    return res
+    res = {"d_c_mm": runs[0]["d_c_mm"], "camera_hz": camera_hz, "runs": runs, "bounds": bounds_summary(cfg, cfg.gains)}
+    return res, cases, trace, cfg

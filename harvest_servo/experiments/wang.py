@@ -9,16 +9,14 @@
   placement) with the four failure mechanisms of ``sim.tomato_world`` (Sect. V-D: 68.4 %, 3.10 iterations,
   21.20 s for the first event).
 
-Every random draw comes from ``numpy.random.Generator`` seeded by ``seed``. ``reproduce`` writes metrics.json,
-report.md and PNG figures (the figure/report writers live in ``report.wang_figures`` and are imported lazily,
-so this module itself does not depend on the edge layer at import time).
+Every random draw comes from ``numpy.random.Generator`` seeded by ``seed``. :func:`run` returns the metrics
+dict and does no I/O; ``harvest_servo.report.wang_figures.reproduce`` writes metrics.json, report.md and the
+PNG figures.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import pathlib
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from enum import Enum
@@ -316,18 +314,4 @@ def run(quick: bool = False, seed: int = 0, setup: WangSetup | None = None,
     metrics["campaign_coarse_servo_2p5deg"] = campaign(coarse, n_events=n_campaign // 2, seed=seed + 1,
                                                        progress=progress)
     metrics["comparison"] = comparison(metrics)
-    return metrics
-
-
-def reproduce(out_dir: pathlib.Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
-    """Run everything and write ``metrics.json``, ``report.md`` and the PNG figures into ``out_dir``."""
-    from harvest_servo.report import wang_figures  # edge layer, imported lazily
-
-    out_dir = pathlib.Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    metrics = run(quick=quick, seed=seed)
-    figures = wang_figures.write_figures(out_dir, metrics)
-    metrics["figures"] = [p.name for p in figures]
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
-    wang_figures.write_report(out_dir, metrics)
     return metrics

@@ -1,11 +1,12 @@
 """Figures (matplotlib Agg, PNG) and the Markdown report of the Wang et al. reproduction.
 
-Inputs are the plain metrics dict of ``experiments.wang.run`` (no import of the experiment layer), so the
+Inputs are the plain metrics dict of ``experiments.wang.run``; :func:`reproduce` runs it and writes the files, so the
 report can be regenerated from a saved metrics.json.
 """
 
 from __future__ import annotations
 
+import json
 import pathlib
 from typing import Any
 
@@ -47,11 +48,11 @@ def _fig_gain_study(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
         e = np.array(rec["errors_px"]) if rec["errors_px"] else np.zeros((0, 2))
         pos = np.array(rec["positions_B_m"])
         lab = f"s={rec['gain']:g} ({rec['damping']}, n={rec['iterations']})"
-        axes[0].plot(np.arange(1, len(e) + 1), e[:, 1] if len(e) else [], "o-", label=lab)
+        axes[0].plot(np.arange(1, len(e) + 1), np.max(np.abs(e), axis=1) if len(e) else [], "o-", label=lab)
         axes[1].plot(np.arange(1, len(pos)), np.diff(pos[:, 2]) if len(pos) > 1 else [], "o-", label=lab)
         axes[2].plot(np.arange(len(pos)), pos[:, 2], "o-", label=lab)
-    axes[0].axhspan(-20, 20, color="g", alpha=0.1)
-    axes[0].set(xlabel="iteration k", ylabel="e_v^E (px)", title="EIH error")
+    axes[0].axhspan(0, 20, color="g", alpha=0.1)
+    axes[0].set(xlabel="iteration k", ylabel="max(|e_u|, |e_v|) (px)", title="EIH error (box (8) shaded)")
     axes[1].set(xlabel="move", ylabel="u_z (m)", title="lift input")
     axes[2].set(xlabel="k", ylabel="x_z^B (m)", title="gripper height")
     axes[0].legend(fontsize=7)
@@ -188,3 +189,17 @@ def write_report(out_dir: pathlib.Path, metrics: dict[str, Any]) -> pathlib.Path
     p = pathlib.Path(out_dir) / "report.md"
     p.write_text("\n".join(lines) + "\n")
     return p
+
+
+def reproduce(out_dir: pathlib.Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
+    """Run every Wang experiment and write ``metrics.json``, ``report.md`` and the PNG figures into ``out_dir``."""
+    from harvest_servo.experiments.wang import run
+
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metrics = run(quick=quick, seed=seed)
+    figures = write_figures(out_dir, metrics)
+    metrics["figures"] = [p.name for p in figures]
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=float))
+    write_report(out_dir, metrics)
+    return metrics
