@@ -248,9 +248,14 @@ def comparison(metrics: dict[str, Any]) -> list[dict[str, Any]]:
             f"s = {g} is outside the stable interval (0, {ga['stable'][1]:.3f}) of the seed's own analysis: "
             "the linear model (17) diverges and the target leaves the EIH view" if rec["damping"] == "unstable"
             else "realized pole differs from the seed's robot")
-        rows.append({"quantity": f"gain {g}: iterations / damping (Fig. 6)", "paper": f"{pi} / {pd}",
-                     "ours": f"{rec['iterations']} / {rec['damping']}" + ("" if rec["converged"] else " (failed)"),
-                     "verdict": _verdict(rec["damping"] == pd and abs(rec["iterations"] - pi) <= 1), "why": why})
+        # Table I (gain 0.2) lists k = 0..3 and the text calls it 4 iterations: Fig. 6 counts the zeroth move,
+        # whereas (11)'s n (and our ``iterations``) counts the EIH measurements k >= 1 only.
+        counted = rec["iterations"] + 1
+        rows.append({"quantity": f"gain {g}: iterations incl. k = 0 / damping (Fig. 6, Table I count)",
+                     "paper": f"{pi} / {pd}",
+                     "ours": f"{counted} (n = {rec['iterations']}) / {rec['damping']}"
+                             + ("" if rec["converged"] else " (failed)"),
+                     "verdict": _verdict(rec["damping"] == pd and abs(counted - pi) <= 1), "why": why})
     on, off = ev["iterations_with_compensation"], ev["iterations_without_compensation"]
     fewer = all(on[i] < off[i] or on[i] == 1 for i in range(1, 5))
     rows.append({"quantity": "events 2-5 need fewer iterations with compensation (Fig. 7)",
@@ -287,7 +292,7 @@ def run(quick: bool = False, seed: int = 0, setup: WangSetup | None = None,
     ga = analyze_dual_camera_gain(f_eth, f_eih, PAPER_Z_ETH_RANGE_M, PAPER_Z_EIH_RANGE_M).to_dict()
     ga.update({"f_eth_px": f_eth, "f_eih_px": f_eih, "z_eth_range_m": list(PAPER_Z_ETH_RANGE_M),
                "z_eih_range_m": list(PAPER_Z_EIH_RANGE_M), "paper_optimal": list(PAPER_OPTIMAL_INTERVAL)})
-    n_campaign = 40 if quick else 200
+    n_campaign = 40 if quick else 1000
     metrics: dict[str, Any] = {
         "seed": seed,
         "quick": quick,
