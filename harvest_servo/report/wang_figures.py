@@ -35,11 +35,7 @@ def _fig_gain_analysis(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
     ax.set_ylabel("max eig Q(s)")
     ax.set_title(f"Gain analysis: optimal [{ga['optimal'][0]:.4f}, {ga['optimal'][1]:.4f}]")
     ax.legend(fontsize=7)
-    p = out / "wang_gain_analysis.png"
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "wang_gain_analysis.png")
 
 
 def _fig_gain_study(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
@@ -56,17 +52,14 @@ def _fig_gain_study(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
     axes[1].set(xlabel="move", ylabel="u_z (m)", title="lift input")
     axes[2].set(xlabel="k", ylabel="x_z^B (m)", title="gripper height")
     axes[0].legend(fontsize=7)
-    p = out / "wang_gain_study.png"
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "wang_gain_study.png")
 
 
 def _fig_events(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
     ev = m["events"]
-    fig, axes = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
-    for key, style in (("with_compensation", "o-"), ("without_compensation", "x--")):
+    fig, axes = plt.subplots(3, 2, figsize=(11, 6), sharex="col", sharey="row")
+    for col, (key, style, title) in enumerate((("with_compensation", "o-", "with compensation (9)-(10)"),
+                                               ("without_compensation", "x--", "without compensation"))):
         xs, ys, bounds = [], [], []
         i = 0
         for rec in ev[key]:
@@ -76,19 +69,20 @@ def _fig_events(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
                 ys.append(p)
                 i += 1
         ys_a = np.array(ys)
+        iters = ev["iterations_" + key]
         for a in range(3):
-            axes[a].plot(xs, ys_a[:, a], style, ms=3, label=key.replace("_", " "))
-        if key == "with_compensation":
+            axes[a, col].plot(xs, ys_a[:, a], style, ms=3, color=f"C{col}")
             for b in bounds:
-                for ax in axes:
-                    ax.axvline(b - 0.5, color="k", ls=":", lw=0.7)
+                axes[a, col].axvline(b - 0.5, color="k", ls=":", lw=0.7)
+        axes[0, col].set_title(f"{title}: iterations {iters}")
+        axes[2, col].set_xlabel("gripper moves (events separated by dotted lines)")
     for a, n in enumerate(("x", "y", "z")):
-        axes[a].set_ylabel(f"x_{n}^B (m)")
-    axes[0].set_title("Seven events: on " + str(ev["iterations_with_compensation"]) + ", off "
-                      + str(ev["iterations_without_compensation"]))
-    axes[0].legend(fontsize=7)
-    axes[2].set_xlabel("IBVS iterations (events separated by dotted lines, compensation on)")
-    p = out / "wang_events.png"
+        axes[a, 0].set_ylabel(f"x_{n}^B (m)")
+    fig.suptitle("Seven consecutive events (target moved up 6 cm at event 6)")
+    return _save(fig, out / "wang_events.png")
+
+
+def _save(fig: Any, p: pathlib.Path) -> pathlib.Path:
     fig.tight_layout()
     fig.savefig(p, dpi=110)
     plt.close(fig)
@@ -106,11 +100,7 @@ def _fig_campaign(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
     axes[1].bar([int(k) for k in h], list(h.values()))
     axes[1].set(xlabel="iterations n (first event)", ylabel="events",
                 title=f"mean {cp['mean_iterations_first_event']:.2f} (paper 3.10)")
-    p = out / "wang_campaign.png"
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    return p
+    return _save(fig, out / "wang_campaign.png")
 
 
 def write_figures(out_dir: pathlib.Path, metrics: dict[str, Any]) -> list[pathlib.Path]:
