@@ -22,6 +22,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from tqdm import tqdm
 
+from harvest_servo.control.fixed_camera_estimator import FixedCameraEstimator
 from harvest_servo.control.gains import GainTable
 from harvest_servo.control.records import Phase
 from harvest_servo.control.supervisor import SupervisorConfig, SupervisorState, supervise
@@ -30,6 +31,7 @@ from harvest_servo.maths.camera import PinholeCamera, project
 from harvest_servo.maths.depth_from_size import FruitGeometry, depth_from_area, projected_area
 from harvest_servo.maths.fruit_estimate import base_to_cih
 from harvest_servo.maths.image_jacobian import J_v
+from harvest_servo.maths.se3 import Pose
 from harvest_servo.sim.fruit_motion import PendulumSway
 
 
@@ -82,6 +84,10 @@ class CitrusScene:
     xi: np.ndarray | float = 1.0
     z_prox: float = 0.15
     pixel_noise_px: float = 1.0
+    # If given, the fixed camera (intrinsics, pose in the base frame) observes the true fruit at every controller
+    # tick with ``pixel_noise_px`` noise and the estimate comes from (4)-(6) (``FixedCameraEstimator``) instead
+    # of the constant bias ``estimate_b0 - fruit_b0``.
+    fixed_camera: tuple[PinholeCamera, Pose] | None = None
 
     def fruit_position(self, t: float) -> np.ndarray:
         return self.fruit_b0 + self.motion.offset(t)
@@ -141,6 +147,11 @@ def run_citrus_loop(world: CameraWorld, scene: CitrusScene, cam: PinholeCamera, 
     bias = scene.estimate_b0 - scene.fruit_b0
     area_scale = 1.0 / np.asarray(scene.xi, float) ** 2
     radius = scene.fruit.radius
+    estimator = None
+    if scene.fixed_camera is not None:
+        cam_f, pose_f = scene.fixed_camera
+        estimator = FixedCameraEstimator(cam_f, pose_f, scene.fruit)
+        pose_f_inv = pose_f.inverse()
     rec: dict[str, list[np.ndarray]] = {k: [] for k in Trace._fields}
     steps = timing.steps
     it = tqdm(range(steps + 1), disable=not progress, desc="closed loop", unit="step", leave=False)
@@ -164,7 +175,15 @@ def run_citrus_loop(world: CameraWorld, scene: CitrusScene, cam: PinholeCamera, 
             last_p, last_area, last_valid = pending.p.pop(0), pending.area.pop(0), pending.valid.pop(0)
         if k % n_ctrl == 0:
             X = base_to_cih(fruit_b, R, tpos)
-            m_hat = base_to_cih(fruit_b + bias, R, tpos)
+            if estimator is None:
+                m_hat = base_to_cih(fruit_b + bias, R, tpos)
+            else:
+                Xf = pose_f_inv.apply(fruit_b)
+                pf, zf = project(Xf, cam_f.fx, cam_f.fy, cam_f.u0, cam_f.v0)
+                if scene.pixel_noise_px:
+                    pf = pf + rng.normal(0.0, scene.pixel_noise_px, size=pf.shape)
+                est = estimator.estimate(pf, projected_area(zf, cam_f.fx, cam_f.fy, scene.fruit))
+                m_hat = base_to_cih(est.m_b, R, tpos)
             lateral = np.hypot(X[:, 0], X[:, 1])
             prox = (X[:, 2] > 0) & (X[:, 2] <= scene.z_prox) & (lateral <= radius)
             with np.errstate(invalid="ignore", divide="ignore"):
