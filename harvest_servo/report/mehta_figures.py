@@ -60,7 +60,8 @@ def image_plane(path: Path, cfg: Any, cases: list[Any], trace: Any, controller: 
     plt.close(fig)
 
 
-def error_plots(path5: Path, path6: Path, cases: list[Any], trace: Any, stem: float) -> None:
+def error_plots(path5: Path, path6: Path, cases: list[Any], trace: Any, stem: float,
+                bounds: dict[str, float] | None = None) -> None:
     t = trace.t
     sets = [("robust", "paper"), ("robust", "bounding"), ("nonrobust", "paper")]
     labels = ["(a) robust, paper gammas", "(a') robust, bounding gammas", "(b) non-robust"]
@@ -86,10 +87,14 @@ def error_plots(path5: Path, path6: Path, cases: list[Any], trace: Any, stem: fl
             continue
         axes[0, j].plot(t, trace.e_v1[:, b, 0], lw=0.6, label="e_v1x")
         axes[0, j].plot(t, trace.e_v1[:, b, 1], lw=0.6, label="e_v1y")
+        if bounds is not None:
+            for sgn in (-1, 1):
+                axes[0, j].axhline(sgn * bounds["e_v1_inf_px"], color="k", ls="--", lw=0.6)
+                axes[1, j].axhline(sgn * bounds["e_v2_inf_mm"], color="k", ls="--", lw=0.6)
         axes[0, j].set_title(lab)
         axes[1, j].plot(t, trace.e_v2[:, b] * 1e3, lw=0.8, color="C2", label="e_v2")
         axes[1, j].set_xlabel("t (s)")
-    axes[0, 0].set_ylabel("e_v1 (px)")
+    axes[0, 0].set_ylabel("e_v1 (px); dashed: +-e_v1_inf (41)")
     axes[1, 0].set_ylabel("e_v2 (mm)")
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
@@ -225,7 +230,8 @@ def write_all(out: Path, cfg: Any, traces: dict[float, tuple[list[Any], Any]], m
     image_plane(out / "fig4_image_nonrobust.png", cfg, cases, trace, "nonrobust", "paper",
                 f"Non-robust controller, {hz:g} Hz")
     names.append("fig4_image_nonrobust.png")
-    error_plots(out / "fig5_rotation_error.png", out / "fig6_translation_error.png", cases, trace, fig_stem)
+    error_plots(out / "fig5_rotation_error.png", out / "fig6_translation_error.png", cases, trace, fig_stem,
+                metrics["bounds"])
     names += ["fig5_rotation_error.png", "fig6_translation_error.png"]
     trajectory(out / "fig7_trajectory.png", cases, trace, fig_stem)
     names.append("fig7_trajectory.png")

@@ -34,7 +34,8 @@ def demo(out_dir: Path, seed: int = 0, progress: bool = True) -> dict[str, Any]:
         title = f"{c}, {g} gammas, d_c = {res['d_c_mm']:.0f} mm"
         mehta_figures.image_plane(out_dir / f, cfg, cases, trace, c, g, title)
         names.append(f)
-    mehta_figures.error_plots(out_dir / "rotation_error.png", out_dir / "translation_error.png", cases, trace, stem)
+    mehta_figures.error_plots(out_dir / "rotation_error.png", out_dir / "translation_error.png", cases, trace, stem,
+                              res["bounds"])
     mehta_figures.trajectory(out_dir / "trajectory.png", cases, trace, stem)
     res["figures"] = [*names, "rotation_error.png", "translation_error.png", "trajectory.png"]
     (out_dir / "metrics.json").write_text(json.dumps(mehta2016.jsonable(res), indent=1))

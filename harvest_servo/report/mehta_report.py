@@ -27,7 +27,8 @@ def render(m: dict[str, Any]) -> str:
     L.append("- Sway (53)-(54): amplitude read as 10 degrees, so d_c = 2 r sin 10deg (34.7 ... 208 mm). "
              "Gains (55)-(57) read in mm and px (w = 0.5 mm/(s px^2), gamma_d = 10 mm/s, eps_z = 10 mm^2/s).")
     L.append("- `bounding` gammas: from the fruit's maximum speed along the approach "
-             "(`harvest_servo.maths.disturbance_bounds.bounding_gammas`).\n")
+             "(`harvest_servo.maths.disturbance_bounds.bounding_gammas`). The non-robust law has no gamma: one "
+             "run per case is listed under both gamma sets.\n")
     L.append("## Bounds (Sects. 5-6) for the gains (55)-(57)\n")
     L.append("| quantity | value |\n|---|---|")
     for k in ("e_omega_inf_rad", "e_v1_inf_px", "e_v2_inf_mm", "delta_mm", "t_e_omega_s", "t_e_v2_s",
