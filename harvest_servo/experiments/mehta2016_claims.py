@@ -85,10 +85,14 @@ def evaluate_claims(m: dict[str, Any]) -> list[dict[str, Any]]:
              "grow with the motion and speed the approach up)") if len(ok_tc) == len(tc) and ok_tc else
             "some runs never settle inside B_b")
         slow = sorted(select(runs, controller="robust", gamma_set=g, camera_hz=hz_min), key=lambda r: r["d_c_mm"])
+        works_fast = all(f_["reached"] for f_ in rob)
         add(f"no high-frequency image feedback needed ({hz_min:g} Hz as good as {hz_max:g} Hz within 2x)", g,
-            all(s_["steady_rms_px"] <= 2 * max(f_["steady_rms_px"], 1.0) and s_["reached"] == f_["reached"]
-                for s_, f_ in zip(slow, rob, strict=True)),
-            f"steady RMS at {hz_min:g} Hz: " + ", ".join(fmt(r["steady_rms_px"], 1) for r in slow) + " px",
-            "with gamma large enough to bound d_p, the robust term's local gain gamma^2/eps is huge: at a low "
-            "rate it chatters by about gamma_p / rate pixels per frame")
+            works_fast and all(s_["steady_rms_px"] <= 2 * max(f_["steady_rms_px"], 1.0) and s_["reached"]
+                               for s_, f_ in zip(slow, rob, strict=True)),
+            f"steady RMS at {hz_min:g} Hz: " + ", ".join(fmt(r["steady_rms_px"], 1) for r in slow)
+            + f" px; at {hz_max:g} Hz: " + ", ".join(fmt(r["steady_rms_px"], 1) for r in rob) + " px",
+            ("with gamma large enough to bound d_p, the robust term's local gain gamma^2/eps is huge: at a low "
+             "rate it chatters by about gamma_p / rate pixels per frame") if works_fast else
+            "the controller does not regulate the swaying fruit at any rate with these gammas, so the claim is "
+            "not supported")
     return out
