@@ -98,3 +98,13 @@ def test_rotation_between():
     R = rotation_between(a, b)
     np.testing.assert_allclose(R @ a / np.linalg.norm(a), b / np.linalg.norm(b), atol=1e-12)
     assert is_rotation(project_to_so3(R + 1e-4))
+
+
+def test_camera_from_matrix_and_fov():
+    cam = PinholeCamera.from_matrix(MEHTA_CIH.A, 320, 240)
+    assert cam == MEHTA_CIH
+    hx, hy = cam.half_fov
+    assert np.isclose(np.tan(hx) * cam.fx, min(cam.u0, cam.width - cam.u0))
+    assert np.isclose(np.tan(hy) * cam.fy, min(cam.v0, cam.height - cam.v0))
+    with pytest.raises(InvalidParameterError, match="skew"):
+        PinholeCamera.from_matrix(np.array([[1.0, 0.1, 1.0], [0, 1.0, 1.0], [0, 0, 1.0]]), 4, 4)

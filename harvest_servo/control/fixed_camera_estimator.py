@@ -14,8 +14,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.maths.camera import PinholeCamera, backproject
+from harvest_servo.maths.camera import PinholeCamera
 from harvest_servo.maths.depth_from_size import FruitGeometry, depth_from_area
+from harvest_servo.maths.fruit_estimate import estimate_from_pixels
 from harvest_servo.maths.se3 import Pose
 
 
@@ -41,6 +42,6 @@ class FixedCameraEstimator:
             z = depth_from_area(a, self.cam.fx, self.cam.fy, self.fruit, validate=False)
             valid = np.all(np.isfinite(p), axis=-1) & np.isfinite(z) & (z > 0) & self.cam.in_image(p)
         z = np.where(valid, z, np.nan)
-        m_f = backproject(p, z, self.cam.fx, self.cam.fy, self.cam.u0, self.cam.v0)
+        m_f = estimate_from_pixels(p, z, self.cam)
         m_b = m_f @ self.pose.R.T + self.pose.t
         return FruitEstimate(m_b, m_f, z, valid)

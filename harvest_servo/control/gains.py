@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.errors import InvalidGainError, require_positive, require_range
+from harvest_servo.errors import InvalidGainError, require_option, require_positive, require_range
 
 
 @dataclass(frozen=True)
@@ -103,8 +103,6 @@ PRESETS: dict[str, RobustGains] = {"simulation": MEHTA_SIMULATION, "experiment":
 
 def preset(name: str) -> RobustGains:
     """A named gain preset: ``"simulation"`` ((55)-(57)) or ``"experiment"`` ((59)-(61))."""
-    from harvest_servo.errors import require_option
-
     return PRESETS[require_option("preset", name, PRESETS)]
 
 

@@ -28,13 +28,16 @@ from tqdm import tqdm
 from harvest_servo.control.gains import MEHTA_SIMULATION, GainTable, RobustGains
 from harvest_servo.control.records import Phase
 from harvest_servo.control.supervisor import SupervisorConfig
+from harvest_servo.experiments.mehta2016_arm import arm_comparison
+from harvest_servo.experiments.mehta2016_claims import evaluate_claims
 from harvest_servo.maths import citrus_bounds as cb
+from harvest_servo.maths import partial_detection as pd
 from harvest_servo.maths.camera import MEHTA_CIH, MEHTA_FIXED, PinholeCamera
 from harvest_servo.maths.depth_from_size import CITRUS, FruitGeometry
 from harvest_servo.maths.disturbance_bounds import GammaBounds, bounding_gammas
-from harvest_servo.maths.fruit_estimate import base_to_cih
+from harvest_servo.maths.fruit_estimate import base_to_cih, fixed_camera_estimate
 from harvest_servo.maths.rotation_error import rotation_error
-from harvest_servo.maths.so3 import project_to_so3
+from harvest_servo.maths.so3 import project_to_so3, rotation_between
 from harvest_servo.sim.citrus_loop import CitrusScene, LoopTiming, Trace, run_citrus_loop
 from harvest_servo.sim.free_camera import FreeCameraWorld
 from harvest_servo.sim.fruit_motion import PendulumSway
@@ -147,14 +150,13 @@ def make_scene(cfg: Mehta2016Config, stems: np.ndarray) -> CitrusScene:
 
 
 def simulate_cases(cfg: Mehta2016Config, cases: list[RunCase], camera_hz: float, rng: np.random.Generator,
-                   world: Any = None, progress: bool = False) -> Trace:
-    """Run ``cases`` (all at ``camera_hz``) as one vectorised batch on the free-flying camera (or ``world``)."""
+                   progress: bool = False) -> Trace:
+    """Run ``cases`` (all at ``camera_hz``) as one vectorised batch on the free-flying camera."""
     B = len(cases)
     gains = GainTable.stack([cfg.gains.with_gammas(*c.gammas) for c in cases],
                             [c.controller == "robust" for c in cases])
     scene = make_scene(cfg, np.array([c.stem_m for c in cases]))
-    if world is None:
-        world = FreeCameraWorld(np.repeat(SEED_R[None], B, 0), np.repeat(SEED_CAM_T[None], B, 0))
+    world = FreeCameraWorld(np.repeat(SEED_R[None], B, 0), np.repeat(SEED_CAM_T[None], B, 0))
     timing = LoopTiming.at_camera_rate(camera_hz, cfg.duration_s, cfg.dt)
     trace = run_citrus_loop(world, scene, cfg.cam, gains, cfg.supervisor, timing, rng, progress=progress,
                             halt_at_proximity=False)
@@ -239,8 +241,6 @@ def build_cases(cfg: Mehta2016Config, camera_hz: float) -> list[RunCase]:
 
 def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> list[dict[str, Any]]:
     """Appendix B.1 sweeps (B.13)-(B.15): true image position after rotation/translation control."""
-    from harvest_servo.maths import partial_detection as pd
-
     g = cfg.gains
     cam, cam_f = cfg.cam, cfg.cam_fixed
     e_w_inf = cb.rotation_ultimate_bound(g.k_w, g.eps_w)
@@ -257,15 +257,11 @@ def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> list[dict[str, Any]
         m_hat_b = pd_estimate(gx, gy, gz)
         t_r = m_hat_b - direction * z_true
         m_inf = pd.worst_case_end_of_rotation(float(np.linalg.norm(m_hat_b - t_r)), e_w_inf)
-        from harvest_servo.maths.so3 import rotation_between
-
         R_r = rotation_between(m_inf, m_hat_b - t_r)
         m_true = pd.true_position_after_rotation(m_inf, R_r, t_r, R_ef, t_ef, cam_f, gx, gy, gz)
         return pd.image_of(m_true, cam).tolist()
 
     def pd_estimate(gx: float, gy: float, gz: float) -> np.ndarray:
-        from harvest_servo.maths.fruit_estimate import fixed_camera_estimate
-
         return R_ef @ fixed_camera_estimate(R_ef.T @ (SEED_FRUIT - t_ef), cam_f, gx, gy, gz) + t_ef
 
     gz_grid = np.linspace(1.0, 1.3, n)
@@ -297,8 +293,6 @@ def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> list[dict[str, Any]
 def run(quick: bool = False, seed: int = 0, with_arm: bool = True, progress: bool = True
         ) -> tuple[dict[str, Any], dict[float, tuple[list[RunCase], Trace]], Mehta2016Config]:
     """Run the whole reproduction (no I/O): the metrics dict, the traces per camera rate, the configuration."""
-    from harvest_servo.experiments.mehta2016_claims import evaluate_claims
-
     cfg = Mehta2016Config.quick() if quick else Mehta2016Config()
     cfg = replace(cfg, seed=seed)
     rng = np.random.default_rng(seed)
@@ -325,8 +319,6 @@ def run(quick: bool = False, seed: int = 0, with_arm: bool = True, progress: boo
         "gain_design": gain_design_check(cfg, rng, quick),
     }
     if with_arm:
-        from harvest_servo.experiments.mehta2016_arm import arm_comparison
-
         metrics["arm"] = arm_comparison(cfg, np.random.default_rng(seed + 1), quick=quick)
     metrics["claims"] = evaluate_claims(metrics)
     metrics["wall_time_s"] = time.perf_counter() - t0

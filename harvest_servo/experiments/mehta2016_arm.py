@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from harvest_servo.control.gains import GainTable
 from harvest_servo.maths.disturbance_bounds import bounding_gammas
 from harvest_servo.maths.se3 import Pose
 from harvest_servo.maths.so3 import exp_so3
@@ -59,8 +60,7 @@ class BatchedArm:
 
 def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> dict[str, Any]:
     """Robust (bounding gammas) and non-robust runs, free-flying vs Panda, 1 kHz camera."""
-    from harvest_servo.control.gains import GainTable
-    from harvest_servo.experiments.mehta2016 import RunCase, run_metrics
+    from harvest_servo.experiments.mehta2016 import RunCase, run_metrics  # mehta2016 imports this module
 
     R0, t0 = arm_scene_start()
     stem = 0.4

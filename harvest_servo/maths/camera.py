@@ -80,12 +80,6 @@ class PinholeCamera:
                 & (p[..., 1] <= self.height - margin_px)
             )
 
-    def scaled(self, factor: float) -> PinholeCamera:
-        """Same camera at another resolution (intrinsics and size scaled by ``factor``)."""
-        f = require_positive("factor", factor)
-        return PinholeCamera(self.fx * f, self.fy * f, self.u0 * f, self.v0 * f,
-                             round(self.width * f), round(self.height * f))
-
 
 def project(X: np.ndarray, fx: float, fy: float, u0: float, v0: float) -> tuple[np.ndarray, np.ndarray]:
     """Pinhole projection ``[p; 1] = A m`` with ``m = X / z`` (eqs. (2), (4)); NaN where ``z <= 0``."""

@@ -46,16 +46,3 @@ def interaction_matrix(p: np.ndarray, z: np.ndarray | float, fx: float, fy: floa
     z = np.asarray(z, float)[..., None, None]
     return np.concatenate([-J_v(p, fx, fy, u0, v0) / z, -J_w(p, fx, fy, u0, v0)], -1)
 
-
-def depth_rate_jacobian() -> np.ndarray:
-    """``z_dot = -v_cz`` for a static point on the optical axis; the row ``[0, 0, -1, *]`` of the full model.
-
-    For a general point ``X`` the depth obeys ``z_dot = -v_cz - (w_c x X)_z``; see :func:`point_velocity`.
-    """
-    return np.array([0.0, 0.0, -1.0])
-
-
-def point_velocity(X: np.ndarray, v_c: np.ndarray, w_c: np.ndarray) -> np.ndarray:
-    """Velocity (camera frame, m/s) of a world-static point ``X`` seen from a camera moving with body twist
-    ``[v_c, w_c]``: ``X_dot = -v_c - w_c x X``."""
-    return -np.asarray(v_c, float) - np.cross(np.asarray(w_c, float), np.asarray(X, float))

@@ -11,7 +11,7 @@ from typing import NamedTuple
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError
-from harvest_servo.maths.so3 import exp_so3, is_rotation, sinc, skew
+from harvest_servo.maths.so3 import is_rotation, sinc, skew
 
 
 class Pose(NamedTuple):
@@ -119,7 +119,3 @@ def integrate_body_twist(R: np.ndarray, t: np.ndarray, v: np.ndarray, w: np.ndar
     t_new = t + np.einsum("...ij,...j->...i", R, dt_body)
     return R @ dR, t_new
 
-
-def exp_body_rotation(R: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
-    """Rotation after holding body angular velocity ``w`` (rad/s) for ``dt`` s."""
-    return R @ exp_so3(np.asarray(w, float) * dt)

@@ -196,13 +196,13 @@ def camera_rate(path: Path, runs: list[dict[str, Any]]) -> None:
     plt.close(fig)
 
 
-def arm_figure(path: Path, arm: dict[str, Any]) -> None:
+def arm_figure(path: Path, arm: dict[str, Any], principal_point: np.ndarray) -> None:
     traces = arm.get("_traces", {})
     if not traces:
         return
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
     for (controller, world), tr in traces.items():
-        n = np.linalg.norm(tr.p_true[:, 0] - np.array([162.11, 114.83]), axis=-1)
+        n = np.linalg.norm(tr.p_true[:, 0] - principal_point, axis=-1)
         ls = "-" if world == "arm" else "--"
         axes[0].plot(tr.t, n, ls, lw=0.8, label=f"{controller}, {world}")
         axes[1].plot(tr.t, tr.z_true[:, 0] * 1e3, ls, lw=0.8, label=f"{controller}, {world}")
@@ -239,7 +239,7 @@ def write_all(out: Path, cfg: Any, traces: dict[float, tuple[list[Any], Any]], m
     camera_rate(out / "fig_camera_rate.png", metrics["runs"])
     names.append("fig_camera_rate.png")
     if "arm" in metrics:
-        arm_figure(out / "fig_arm_vs_free.png", metrics["arm"])
+        arm_figure(out / "fig_arm_vs_free.png", metrics["arm"], cfg.cam.principal_point)
         names.append("fig_arm_vs_free.png")
         metrics["arm"].pop("_traces", None)
     return names

@@ -16,7 +16,8 @@ the CIH frame with the known robot pose. The IR proximity switch fires when the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -24,10 +25,9 @@ from tqdm import tqdm
 
 from harvest_servo.control.fixed_camera_estimator import FixedCameraEstimator
 from harvest_servo.control.gains import GainTable
-from harvest_servo.control.records import Phase
 from harvest_servo.control.supervisor import SupervisorConfig, SupervisorState, supervise
 from harvest_servo.errors import require_multiple, require_positive, require_range
-from harvest_servo.maths.camera import PinholeCamera, project
+from harvest_servo.maths.camera import PinholeCamera, add_pixel_noise, project
 from harvest_servo.maths.depth_from_size import FruitGeometry, depth_from_area, projected_area
 from harvest_servo.maths.fruit_estimate import base_to_cih
 from harvest_servo.maths.image_jacobian import J_v
@@ -115,14 +115,6 @@ class Trace(NamedTuple):
     v_fz: np.ndarray  # m/s, fruit velocity along the optical axis (d_z / (alpha xi) of (19))
 
 
-@dataclass
-class _Pending:
-    arrive_step: list[int] = field(default_factory=list)
-    p: list[np.ndarray] = field(default_factory=list)
-    area: list[np.ndarray] = field(default_factory=list)
-    valid: list[np.ndarray] = field(default_factory=list)
-
-
 def run_citrus_loop(world: CameraWorld, scene: CitrusScene, cam: PinholeCamera, gains: GainTable,
                     cfg: SupervisorConfig, timing: LoopTiming, rng: np.random.Generator, *,
                     record: bool = True, progress: bool = False, halt_at_proximity: bool = True) -> Trace | None:
@@ -143,7 +135,7 @@ def run_citrus_loop(world: CameraWorld, scene: CitrusScene, cam: PinholeCamera, 
     last_p = np.full((B, 2), np.nan)
     last_area = np.full(B, np.nan)
     last_valid = np.zeros(B, bool)
-    pending = _Pending()
+    pending: deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = deque()  # (arrival step, p, area, valid)
     bias = scene.estimate_b0 - scene.fruit_b0
     area_scale = 1.0 / np.asarray(scene.xi, float) ** 2
     radius = scene.fruit.radius
@@ -156,55 +148,49 @@ def run_citrus_loop(world: CameraWorld, scene: CitrusScene, cam: PinholeCamera, 
     steps = timing.steps
     it = tqdm(range(steps + 1), disable=not progress, desc="closed loop", unit="step", leave=False)
     for k in it:
+        if k % n_ctrl:  # between controller ticks only the held command acts (camera ticks are controller ticks)
+            world.apply_camera_twist(held_v, held_w, timing.dt)
+            continue
         t = k * timing.dt
         R, tpos = world.camera_pose()
         fruit_b = scene.fruit_position(t)
+        X = base_to_cih(fruit_b, R, tpos)
         if k % n_cam == 0:
-            X = base_to_cih(fruit_b, R, tpos)
             p, z = project(X, cam.fx, cam.fy, cam.u0, cam.v0)
+            p_noisy = add_pixel_noise(p, scene.pixel_noise_px, rng)
             with np.errstate(invalid="ignore"):
-                p_noisy = p + rng.normal(0.0, scene.pixel_noise_px, size=p.shape) if scene.pixel_noise_px else p
                 valid = (z > 0) & cam.in_image(p_noisy)
             area = projected_area(z, cam.fx, cam.fy, scene.fruit) * area_scale
-            pending.arrive_step.append(k + n_lat)
-            pending.p.append(p_noisy)
-            pending.area.append(area)
-            pending.valid.append(valid)
-        while pending.arrive_step and pending.arrive_step[0] <= k:
-            pending.arrive_step.pop(0)
-            last_p, last_area, last_valid = pending.p.pop(0), pending.area.pop(0), pending.valid.pop(0)
-        if k % n_ctrl == 0:
-            X = base_to_cih(fruit_b, R, tpos)
-            if estimator is None:
-                m_hat = base_to_cih(fruit_b + bias, R, tpos)
-            else:
-                Xf = pose_f_inv.apply(fruit_b)
-                pf, zf = project(Xf, cam_f.fx, cam_f.fy, cam_f.u0, cam_f.v0)
-                if scene.pixel_noise_px:
-                    pf = pf + rng.normal(0.0, scene.pixel_noise_px, size=pf.shape)
-                est = estimator.estimate(pf, projected_area(zf, cam_f.fx, cam_f.fy, scene.fruit))
-                m_hat = base_to_cih(est.m_b, R, tpos)
-            lateral = np.hypot(X[:, 0], X[:, 1])
-            prox = (X[:, 2] > 0) & (X[:, 2] <= scene.z_prox) & (lateral <= radius)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                z_hat = depth_from_area(last_area, cam.fx, cam.fy, scene.fruit, validate=False)
-            out = supervise(state, m_hat, last_p, z_hat, last_valid,
-                            prox if halt_at_proximity else np.zeros(B, bool), timing.controller_period, cam,
-                            gains, cfg)  # type: ignore[arg-type]
-            state = out.state
-            held_v, held_w = out.v_c, out.w_c
-            if record:
-                p_true, _ = project(X, cam.fx, cam.fy, cam.u0, cam.v0)
-                v_f = np.einsum("bji,bj->bi", R, np.broadcast_to(scene.motion.velocity(t), (B, 3)))
-                with np.errstate(invalid="ignore"):
-                    d_p = np.einsum("bij,bj->bi", J_v(p_true, cam.fx, cam.fy, cam.u0, cam.v0), v_f) / X[:, 2:3]
-                for name, val in (("t", np.array(t)), ("phase", state.phase), ("status", out.status),
-                                  ("e_w", out.e_w), ("e_v1", out.e_v1), ("e_v2", out.e_v2), ("p_true", p_true),
-                                  ("z_true", X[:, 2]), ("lateral_true", lateral), ("area_px2", last_area),
-                                  ("v_c", held_v), ("w_c", held_w), ("cam_t", tpos.copy()),
-                                  ("cam_z_axis", R[:, :, 2].copy()), ("fruit_b", fruit_b),
-                                  ("d_p", d_p), ("v_fz", v_f[:, 2])):
-                    rec[name].append(np.array(val, copy=True))
+            pending.append((k + n_lat, p_noisy, area, valid))
+        while pending and pending[0][0] <= k:
+            _, last_p, last_area, last_valid = pending.popleft()
+        if estimator is None:
+            m_hat = base_to_cih(fruit_b + bias, R, tpos)
+        else:
+            pf, zf = project(pose_f_inv.apply(fruit_b), cam_f.fx, cam_f.fy, cam_f.u0, cam_f.v0)
+            pf = add_pixel_noise(pf, scene.pixel_noise_px, rng)
+            est = estimator.estimate(pf, projected_area(zf, cam_f.fx, cam_f.fy, scene.fruit))
+            m_hat = base_to_cih(est.m_b, R, tpos)
+        lateral = np.hypot(X[:, 0], X[:, 1])
+        prox = (X[:, 2] > 0) & (X[:, 2] <= scene.z_prox) & (lateral <= radius)
+        z_hat = depth_from_area(last_area, cam.fx, cam.fy, scene.fruit, validate=False)
+        out = supervise(state, m_hat, last_p, z_hat, last_valid,
+                        prox if halt_at_proximity else np.zeros(B, bool), timing.controller_period, cam,
+                        gains, cfg)  # type: ignore[arg-type]
+        state = out.state
+        held_v, held_w = out.v_c, out.w_c
+        if record:
+            p_true, _ = project(X, cam.fx, cam.fy, cam.u0, cam.v0)
+            v_f = np.einsum("bji,bj->bi", R, np.broadcast_to(scene.motion.velocity(t), (B, 3)))
+            with np.errstate(invalid="ignore"):
+                d_p = np.einsum("bij,bj->bi", J_v(p_true, cam.fx, cam.fy, cam.u0, cam.v0), v_f) / X[:, 2:3]
+            for name, val in (("t", np.array(t)), ("phase", state.phase), ("status", out.status),
+                              ("e_w", out.e_w), ("e_v1", out.e_v1), ("e_v2", out.e_v2), ("p_true", p_true),
+                              ("z_true", X[:, 2]), ("lateral_true", lateral), ("area_px2", last_area),
+                              ("v_c", held_v), ("w_c", held_w), ("cam_t", tpos.copy()),
+                              ("cam_z_axis", R[:, :, 2].copy()), ("fruit_b", fruit_b),
+                              ("d_p", d_p), ("v_fz", v_f[:, 2])):
+                rec[name].append(np.array(val, copy=True))
         if k < steps:
             world.apply_camera_twist(held_v, held_w, timing.dt)
     if not record:
@@ -212,15 +198,4 @@ def run_citrus_loop(world: CameraWorld, scene: CitrusScene, cam: PinholeCamera, 
     return Trace(**{k: np.stack(v) for k, v in rec.items()})
 
 
-def first_time(t: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """First time where ``mask`` (``(T, B)``) holds, per trial; NaN if never."""
-    any_ = mask.any(axis=0)
-    idx = np.argmax(mask, axis=0)
-    return np.where(any_, t[idx], np.nan)
-
-
-def reached_phase(trace: Trace, phase: Phase) -> np.ndarray:
-    return trace.phase == int(phase)
-
-
-__all__ = ["CameraWorld", "CitrusScene", "LoopTiming", "Trace", "first_time", "run_citrus_loop"]
+__all__ = ["CameraWorld", "CitrusScene", "LoopTiming", "Trace", "run_citrus_loop"]
