@@ -13,8 +13,8 @@ from harvest_servo.control.records import CihDetection
 from harvest_servo.control.robust_rotation import RobustRotationController
 from harvest_servo.control.robust_translation import RobustTranslationController
 from harvest_servo.control.supervisor import Supervisor, SupervisorConfig
-from harvest_servo.maths.camera import MEHTA_CIH
-from harvest_servo.maths.depth_from_size import CITRUS
+from harvest_servo.cameras.pinhole import MEHTA_CIH
+from harvest_servo.analysis.depth_from_size import CITRUS
 
 
 def _per_call_us(fn, number: int = 20000, repeat: int = 5) -> float:
@@ -38,10 +38,10 @@ def control_step() -> dict[str, float]:
 
 def batch_throughput(trials: int = 4096, duration_s: float = 0.5, seed: int = 0) -> dict[str, float]:
     """Closed loop of ``trials`` random fruit-motion draws at 1 kHz on the free-flying camera."""
-    from harvest_servo.experiments.mehta2016 import SEED_CAM_T, SEED_ESTIMATE, SEED_FRUIT, SEED_R
-    from harvest_servo.sim.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
-    from harvest_servo.sim.free_camera import FreeCameraWorld
-    from harvest_servo.sim.fruit_motion import PendulumSway
+    from harvest_servo.experiments.mehta2016.reproduction import SEED_CAM_T, SEED_ESTIMATE, SEED_FRUIT, SEED_R
+    from harvest_servo.worlds.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
+    from harvest_servo.worlds.free_camera import FreeCameraWorld
+    from harvest_servo.worlds.fruit_motion import PendulumSway
 
     rng = np.random.default_rng(seed)
     B = trials

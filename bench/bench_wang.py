@@ -13,9 +13,9 @@ import numpy as np
 
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvs, DualCameraIbvsConfig
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
-from harvest_servo.experiments.wang import WangSetup
-from harvest_servo.experiments.wang_event import run_event
-from harvest_servo.sim.tomato_world import ETH_CAMERA, ETH_POSE_NOMINAL, TomatoWorld, sample_scene
+from harvest_servo.experiments.wang.reproduction import WangSetup
+from harvest_servo.experiments.wang.event import run_event
+from harvest_servo.worlds.tomato_world import ETH_CAMERA, ETH_POSE_NOMINAL, TomatoWorld, sample_scene
 
 
 def bench_iteration(n: int = 20000) -> float:

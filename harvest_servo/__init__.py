@@ -2,12 +2,12 @@
 
 Layers (a lower layer never imports a higher one):
 
-1. ``harvest_servo.maths``     pure functions on arrays (SI units; image quantities in pixels).
-2. ``harvest_servo.control``   control laws, supervisor, gain presets (state, one concept per file).
-   ``harvest_servo.robots``    robot models and their inverse kinematics.
-3. ``harvest_servo.sim``       kinematic simulators (vectorised over trials).
-4. ``harvest_servo.experiments`` reproductions of the seed papers.
-5. ``harvest_servo.report`` / ``harvest_servo.cli``  figures, Markdown reports, command line.
+1. ``geometry``, ``cameras``, ``analysis``  pure functions and value types on arrays (SI; image quantities in px);
+   ``stages``  the stage protocols and the typed records that flow between them.
+2. ``perception``, ``estimation``, ``control``, ``safety``, ``robots``  stages with state, one concept per file.
+3. ``worlds``, ``runner``  kinematic worlds and the loop that owns time.
+4. ``experiments``  reproductions of the seed papers (a registry), ``scenarios``.
+5. ``report``, ``cli``  figures, Markdown reports, command line.
 """
 
 from harvest_servo.errors import (

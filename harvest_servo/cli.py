@@ -42,7 +42,7 @@ def _reproduce_mehta(args: argparse.Namespace) -> int:
 
 def _analyze_citrus(args: argparse.Namespace) -> int:
     from harvest_servo.control.gains import preset
-    from harvest_servo.maths.citrus_bounds import design_gains_for_cycle_time
+    from harvest_servo.analysis.citrus_bounds import design_gains_for_cycle_time
 
     g = preset(args.preset)
     d = design_gains_for_cycle_time(args.cycle_time, args.e_omega0, args.e_v2_0, args.r_f, args.r_b, g.eps_w,

@@ -13,7 +13,7 @@ import pathlib
 import sys
 
 from harvest_servo.errors import HarvestServoError
-from harvest_servo.maths.dual_camera_gain import (
+from harvest_servo.analysis.dual_camera_gain import (
     DEFAULT_F_EIH_PX,
     DEFAULT_F_ETH_PX,
     PAPER_Z_EIH_RANGE_M,

@@ -1,12 +1,15 @@
-"""Layers never import upward (../shared/ARCHITECTURE.md): maths <- control/robots <- sim <- experiments <- edges."""
+"""Layers never import upward (../shared/ARCHITECTURE.md): geometry/cameras/analysis <- stages <- worlds <- experiments <- edges."""
 
 import ast
 import pathlib
 
 import harvest_servo
 
-LAYER = {"errors": 0, "maths": 1, "control": 2, "robots": 2, "sim": 3, "experiments": 4, "report": 5, "cli": 5,
-         "cli_wang": 5}
+LAYER = {"errors": 0, "geometry": 1, "cameras": 1, "analysis": 1, "stages": 1,
+         "perception": 2, "estimation": 2, "control": 2, "safety": 2, "robots": 2,
+         "worlds": 3, "runner": 3,
+         "experiments": 4, "mission": 4, "benchmark": 4, "sweeps": 4, "scenarios": 4,
+         "config": 5, "logs": 5, "report": 5, "cli": 5, "cli_wang": 5, "ros": 5}
 ROOT = pathlib.Path(harvest_servo.__file__).parent
 
 
@@ -39,7 +42,7 @@ def test_no_upward_imports():
 
 
 def test_maths_has_no_io_or_plotting():
-    for path in (ROOT / "maths").rglob("*.py"):
+    for path in [p for d in ("geometry", "cameras", "analysis") for p in (ROOT / d).rglob("*.py")]:
         src = path.read_text()
         for forbidden in ("matplotlib", "open(", "print(", "tqdm", "json"):
             assert forbidden not in src, f"{path.name} uses {forbidden}"

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from harvest_servo.errors import InvalidParameterError, UnreachableTargetError
-from harvest_servo.maths.se3 import Pose, integrate_body_twist, inverse_twist_transform, twist_transform
-from harvest_servo.maths.so3 import exp_so3, log_so3
+from harvest_servo.geometry.se3 import Pose, integrate_body_twist, inverse_twist_transform, twist_transform
+from harvest_servo.geometry.so3 import exp_so3, log_so3
 from harvest_servo.robots.dh import forward_kinematics
 from harvest_servo.robots.panda import PANDA_Q_HOME, panda
 from harvest_servo.robots.resolved_rate import ResolvedRateConfig, ResolvedRateSolver
-from harvest_servo.sim.arm_world import ArmCameraWorld, place_arm_for_camera
+from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
 
 CHAIN = panda()
 # camera 6 cm ahead of the flange, looking along the flange z axis, rotated 90 deg about it

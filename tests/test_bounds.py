@@ -5,8 +5,8 @@ import pytest
 
 from harvest_servo.control.gains import MEHTA_SIMULATION
 from harvest_servo.errors import InvalidParameterError
-from harvest_servo.maths import citrus_bounds as cb
-from harvest_servo.maths.disturbance_bounds import bounding_gammas
+from harvest_servo.analysis import citrus_bounds as cb
+from harvest_servo.analysis.disturbance_bounds import bounding_gammas
 
 g = MEHTA_SIMULATION
 

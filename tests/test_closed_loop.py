@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from harvest_servo.errors import InvalidParameterError
-from harvest_servo.experiments.mehta2016 import (
+from harvest_servo.experiments.mehta2016.reproduction import (
     Mehta2016Config,
     RunCase,
     gammas_for,
@@ -14,8 +14,8 @@ from harvest_servo.experiments.mehta2016 import (
     run_metrics,
     simulate_cases,
 )
-from harvest_servo.sim.citrus_loop import LoopTiming
-from harvest_servo.sim.fruit_motion import PendulumSway
+from harvest_servo.worlds.citrus_loop import LoopTiming
+from harvest_servo.worlds.fruit_motion import PendulumSway
 
 CFG = replace(Mehta2016Config(), duration_s=6.0)
 
@@ -85,10 +85,10 @@ def test_timing_multiples_checked():
 def test_latency_and_saturation_options_keep_commands_finite_and_limited():
     from harvest_servo.control.gains import GainTable
     from harvest_servo.control.supervisor import SupervisorConfig
-    from harvest_servo.experiments.mehta2016 import SEED_CAM_T, SEED_R, make_scene
-    from harvest_servo.maths.camera import MEHTA_CIH
-    from harvest_servo.sim.citrus_loop import run_citrus_loop
-    from harvest_servo.sim.free_camera import FreeCameraWorld
+    from harvest_servo.experiments.mehta2016.reproduction import SEED_CAM_T, SEED_R, make_scene
+    from harvest_servo.cameras.pinhole import MEHTA_CIH
+    from harvest_servo.worlds.citrus_loop import run_citrus_loop
+    from harvest_servo.worlds.free_camera import FreeCameraWorld
 
     cfg = SupervisorConfig(v_max=0.5, w_max=1.0)
     world = FreeCameraWorld(SEED_R[None], SEED_CAM_T[None])

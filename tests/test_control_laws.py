@@ -5,8 +5,8 @@ from harvest_servo.control.gains import MEHTA_EXPERIMENT, MEHTA_SIMULATION, Gain
 from harvest_servo.control.robust_rotation import RobustRotationController, rotation_law
 from harvest_servo.control.robust_translation import RobustTranslationController, translation_law
 from harvest_servo.errors import ConfigurationError, HarvestServoError, InvalidGainError
-from harvest_servo.maths.camera import MEHTA_CIH
-from harvest_servo.maths.image_jacobian import J_v_double_prime, J_v_prime
+from harvest_servo.cameras.pinhole import MEHTA_CIH
+from harvest_servo.analysis.image_jacobian import J_v_double_prime, J_v_prime
 
 cam = MEHTA_CIH
 g = MEHTA_SIMULATION

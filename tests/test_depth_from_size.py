@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harvest_servo.errors import InvalidMeasurementError
-from harvest_servo.maths.depth_from_size import (
+from harvest_servo.analysis.depth_from_size import (
     CITRUS,
     FruitGeometry,
     area_for_depth,

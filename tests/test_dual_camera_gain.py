@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from harvest_servo.errors import InvalidParameterError
-from harvest_servo.maths.dual_camera_gain import (
+from harvest_servo.analysis.dual_camera_gain import (
     analyze_dual_camera_gain,
     loop_matrix,
     lyapunov_difference_matrix,
@@ -16,7 +16,7 @@ from harvest_servo.maths.dual_camera_gain import (
     spectral_gain_upper,
     stable_gain_upper,
 )
-from harvest_servo.maths.harvest_time import (
+from harvest_servo.analysis.harvest_time import (
     SimulatedTimeModel,
     harvest_time_from_iterations_s,
     harvest_time_s,

@@ -12,7 +12,7 @@ from harvest_servo.control.dual_camera_ibvs import (
     eth_pixel_to_base,
 )
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
-from harvest_servo.control.target_selection import (
+from harvest_servo.perception.target_selection import (
     EthDetection,
     ReachableImageRegion,
     SelectionStatus,
@@ -20,10 +20,10 @@ from harvest_servo.control.target_selection import (
     select_target,
 )
 from harvest_servo.errors import InvalidGainError, InvalidMeasurementError, InvalidParameterError
-from harvest_servo.experiments.wang import STUDY_TARGET_B, WangSetup, classify_damping, clean_scene
-from harvest_servo.experiments.wang_event import FailureCause, run_event
+from harvest_servo.experiments.wang.reproduction import STUDY_TARGET_B, WangSetup, classify_damping, clean_scene
+from harvest_servo.experiments.wang.event import FailureCause, run_event
 from harvest_servo.robots.scara import ScaraGeometry
-from harvest_servo.sim.tomato_world import (
+from harvest_servo.worlds.tomato_world import (
     ETH_CAMERA,
     ETH_POSE_NOMINAL,
     PlantScene,

@@ -1,16 +1,16 @@
 import numpy as np
 
-from harvest_servo.control.fixed_camera_estimator import FixedCameraEstimator
+from harvest_servo.estimation.fixed_camera import FixedCameraEstimator
 from harvest_servo.control.gains import MEHTA_SIMULATION, GainTable
 from harvest_servo.control.supervisor import SupervisorConfig
-from harvest_servo.experiments.mehta2016 import SEED_CAM_T, SEED_FRUIT, SEED_R
-from harvest_servo.maths.camera import MEHTA_CIH, MEHTA_FIXED
-from harvest_servo.maths.depth_from_size import FruitGeometry, projected_area
-from harvest_servo.maths.se3 import Pose
-from harvest_servo.maths.so3 import exp_so3
-from harvest_servo.sim.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
-from harvest_servo.sim.free_camera import FreeCameraWorld
-from harvest_servo.sim.fruit_motion import PendulumSway
+from harvest_servo.experiments.mehta2016.reproduction import SEED_CAM_T, SEED_FRUIT, SEED_R
+from harvest_servo.cameras.pinhole import MEHTA_CIH, MEHTA_FIXED
+from harvest_servo.analysis.depth_from_size import FruitGeometry, projected_area
+from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.so3 import exp_so3
+from harvest_servo.worlds.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
+from harvest_servo.worlds.free_camera import FreeCameraWorld
+from harvest_servo.worlds.fruit_motion import PendulumSway
 
 SPHERE = FruitGeometry(0.075, 0.075)
 

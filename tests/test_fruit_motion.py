@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from harvest_servo.errors import InvalidParameterError
-from harvest_servo.sim.fruit_motion import PendulumSway, sway_for_sweep
+from harvest_servo.worlds.fruit_motion import PendulumSway, sway_for_sweep
 
 
 def test_sweep_matches_seed_dc():

@@ -4,7 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from harvest_servo.experiments.mehta2016 import Mehta2016Config, gain_design_check
+from harvest_servo.experiments.mehta2016.reproduction import Mehta2016Config, gain_design_check
 
 
 def test_designed_gains_meet_requested_cycle_time():

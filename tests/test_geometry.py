@@ -4,10 +4,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harvest_servo.errors import HarvestServoError, InvalidParameterError
-from harvest_servo.maths.camera import MEHTA_CIH, PinholeCamera, add_pixel_noise
-from harvest_servo.maths.fruit_estimate import base_to_cih, fixed_camera_estimate, fixed_to_cih
-from harvest_servo.maths.se3 import Pose, integrate_body_twist
-from harvest_servo.maths.so3 import exp_so3, is_rotation, log_so3, project_to_so3, rotation_between, skew
+from harvest_servo.cameras.pinhole import MEHTA_CIH, PinholeCamera, add_pixel_noise
+from harvest_servo.analysis.fruit_estimate import base_to_cih, fixed_camera_estimate, fixed_to_cih
+from harvest_servo.geometry.se3 import Pose, integrate_body_twist
+from harvest_servo.geometry.so3 import exp_so3, is_rotation, log_so3, project_to_so3, rotation_between, skew
 
 vec3 = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
 

@@ -4,10 +4,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harvest_servo.maths.camera import MEHTA_CIH
-from harvest_servo.maths.image_jacobian import J_v, J_v_double_prime, J_v_prime, J_w, interaction_matrix
-from harvest_servo.maths.rotation_error import L_w, det_L_w, rotation_error
-from harvest_servo.maths.se3 import integrate_body_twist
+from harvest_servo.cameras.pinhole import MEHTA_CIH
+from harvest_servo.analysis.image_jacobian import J_v, J_v_double_prime, J_v_prime, J_w, interaction_matrix
+from harvest_servo.analysis.rotation_error import L_w, det_L_w, rotation_error
+from harvest_servo.geometry.se3 import integrate_body_twist
 
 cam = MEHTA_CIH
 K = (cam.fx, cam.fy, cam.u0, cam.v0)
@@ -95,7 +95,7 @@ def test_rotation_error_edge_cases():
 
 def test_L_w_is_the_jacobian_of_the_angle_axis_error():
     """(10)-(11): for a rotation error theta u = log(R), d(theta u)/dt = L_w w under R <- exp(w dt) R."""
-    from harvest_servo.maths.so3 import exp_so3, log_so3
+    from harvest_servo.geometry.so3 import exp_so3, log_so3
 
     rng = np.random.default_rng(4)
     for _ in range(20):

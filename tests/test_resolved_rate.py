@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harvest_servo.errors import InvalidGainError, InvalidParameterError, UnreachableTargetError
-from harvest_servo.maths.se3 import Pose
-from harvest_servo.maths.so3 import exp_so3, log_so3
+from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.so3 import exp_so3, log_so3
 from harvest_servo.robots.dh import forward_kinematics, geometric_jacobian
 from harvest_servo.robots.panda import PANDA_Q_HOME, panda
 from harvest_servo.robots.resolved_rate import (

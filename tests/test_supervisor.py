@@ -7,8 +7,8 @@ from harvest_servo.control.gains import MEHTA_SIMULATION
 from harvest_servo.control.records import CihDetection, Phase, Status
 from harvest_servo.control.supervisor import Supervisor, SupervisorConfig
 from harvest_servo.errors import InvalidParameterError
-from harvest_servo.maths.camera import MEHTA_CIH
-from harvest_servo.maths.depth_from_size import CITRUS, area_for_depth
+from harvest_servo.cameras.pinhole import MEHTA_CIH
+from harvest_servo.analysis.depth_from_size import CITRUS, area_for_depth
 
 cam = MEHTA_CIH
 AREA_1M = float(area_for_depth(1.0, cam.fx, cam.fy, CITRUS))

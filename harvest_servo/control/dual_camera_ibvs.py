@@ -37,8 +37,8 @@ from harvest_servo.errors import (
     require_positive,
     require_range,
 )
-from harvest_servo.maths.camera import PinholeCamera
-from harvest_servo.maths.se3 import Pose
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.geometry.se3 import Pose
 
 
 class IbvsStatus(Enum):

@@ -2,7 +2,7 @@
 
 ``w_c = -k_w e_w - e_w gamma_w^2 / (||e_w|| gamma_w + eps_w)``
 
-with ``e_w`` the angle-axis pointing error (9) (see :mod:`harvest_servo.maths.rotation_error` for the sign
+with ``e_w`` the angle-axis pointing error (9) (see :mod:`harvest_servo.analysis.rotation_error` for the sign
 convention: ``e_w_dot = L_w w_c + d_w``). ``w_c`` is the camera-in-hand angular velocity in its own frame
 (rad/s). The non-robust baseline drops the second (robust) term.
 """
@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from harvest_servo.control.gains import RobustGains
-from harvest_servo.maths.rotation_error import rotation_error
+from harvest_servo.analysis.rotation_error import rotation_error
 
 
 def rotation_law(e_w: np.ndarray, k_w: float | np.ndarray, gamma_w: float | np.ndarray,

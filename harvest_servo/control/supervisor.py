@@ -32,9 +32,9 @@ from harvest_servo.control.records import CihDetection, Phase, ServoCommand, Sta
 from harvest_servo.control.robust_rotation import rotation_law
 from harvest_servo.control.robust_translation import translation_law
 from harvest_servo.errors import InvalidParameterError, require_positive, require_range
-from harvest_servo.maths.camera import PinholeCamera
-from harvest_servo.maths.depth_from_size import FruitGeometry, depth_from_area
-from harvest_servo.maths.rotation_error import rotation_error
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area
+from harvest_servo.analysis.rotation_error import rotation_error
 
 
 @dataclass(frozen=True)

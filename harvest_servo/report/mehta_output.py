@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from harvest_servo.experiments import mehta2016
+from harvest_servo.experiments.mehta2016 import reproduction as mehta2016
 from harvest_servo.report import mehta_figures, mehta_report
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from harvest_servo.experiments.mehta2016_claims import fmt, select
+from harvest_servo.experiments.mehta2016.claims import fmt, select
 
 
 def render(m: dict[str, Any]) -> str:
@@ -27,7 +27,7 @@ def render(m: dict[str, Any]) -> str:
     L.append("- Sway (53)-(54): amplitude read as 10 degrees, so d_c = 2 r sin 10deg (34.7 ... 208 mm). "
              "Gains (55)-(57) read in mm and px (w = 0.5 mm/(s px^2), gamma_d = 10 mm/s, eps_z = 10 mm^2/s).")
     L.append("- `bounding` gammas: from the fruit's maximum speed along the approach "
-             "(`harvest_servo.maths.disturbance_bounds.bounding_gammas`). The non-robust law has no gamma: one "
+             "(`harvest_servo.analysis.disturbance_bounds.bounding_gammas`). The non-robust law has no gamma: one "
              "run per case is listed under both gamma sets.\n")
     L.append("## Bounds (Sects. 5-6) for the gains (55)-(57)\n")
     L.append("| quantity | value |\n|---|---|")

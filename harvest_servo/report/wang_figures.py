@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from harvest_servo.maths.dual_camera_gain import loop_matrix, lyapunov_difference_matrix, seed_q_matrix
+from harvest_servo.analysis.dual_camera_gain import loop_matrix, lyapunov_difference_matrix, seed_q_matrix
 
 
 def _fig_gain_analysis(out: pathlib.Path, m: dict[str, Any]) -> pathlib.Path:
@@ -183,7 +183,7 @@ def write_report(out_dir: pathlib.Path, metrics: dict[str, Any]) -> pathlib.Path
 
 def reproduce(out_dir: pathlib.Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
     """Run every Wang experiment and write ``metrics.json``, ``report.md`` and the PNG figures into ``out_dir``."""
-    from harvest_servo.experiments.wang import run
+    from harvest_servo.experiments.wang.reproduction import run
 
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

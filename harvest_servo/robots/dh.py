@@ -6,7 +6,7 @@ Conventions
 -----------
 * SI units: metres, radians, rad/s.
 * A pose ``(R, t)`` of frame B in frame A maps B-coordinates to A-coordinates, ``x_A = R x_B + t``
-  (:class:`harvest_servo.maths.se3.Pose`).
+  (:class:`harvest_servo.geometry.se3.Pose`).
 * Frames: ``base`` (world-fixed) -> link frames ``1..n`` -> ``flange`` (fixed offset after the last link) ->
   optional ``tool`` (a fixed transform expressed in the flange frame, e.g. a camera or a gripper TCP).
 * ``convention="modified"`` (Craig; used by Franka's published Panda table): row ``i`` holds
@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError, require_finite_array, require_option
-from harvest_servo.maths.se3 import Pose
+from harvest_servo.geometry.se3 import Pose
 
 DH_CONVENTIONS = ("modified", "standard")
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harvest_servo.maths.se3 import Pose
+from harvest_servo.geometry.se3 import Pose
 from harvest_servo.robots.dh import DHChain
 
 # Modified DH rows i = 1..7: (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]); theta_i = q_i.

@@ -40,8 +40,8 @@ from harvest_servo.errors import (
     require_positive,
     require_range,
 )
-from harvest_servo.maths.se3 import Pose
-from harvest_servo.maths.so3 import log_so3
+from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.so3 import log_so3
 from harvest_servo.robots.dh import DHChain, forward_kinematics, geometric_jacobian
 
 

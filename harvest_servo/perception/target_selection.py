@@ -19,8 +19,8 @@ import numpy as np
 
 from harvest_servo.control.dual_camera_ibvs import eth_pixel_to_base
 from harvest_servo.errors import require_range
-from harvest_servo.maths.camera import PinholeCamera
-from harvest_servo.maths.se3 import Pose
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.geometry.se3 import Pose
 from harvest_servo.robots.scara import ScaraGeometry, is_reachable
 
 

@@ -11,7 +11,7 @@ fruit radius of the optical axis; translation starts when the fruit is 10 px ins
 servoing after the IR switch fired (so that steady behaviour is measurable; ``t_depth_s`` is the IR time).
 
 Every case runs with ``gamma_set = "paper"`` (the printed (55)-(57)) and ``"bounding"`` (``gamma_w, gamma_p,
-gamma_d`` from :func:`~harvest_servo.maths.disturbance_bounds.bounding_gammas` for that case's fruit motion),
+gamma_d`` from :func:`~harvest_servo.analysis.disturbance_bounds.bounding_gammas` for that case's fruit motion),
 at camera (= controller) rates 1000, 100 and 30 Hz.
 """
 
@@ -28,19 +28,19 @@ from tqdm import tqdm
 from harvest_servo.control.gains import MEHTA_SIMULATION, GainTable, RobustGains
 from harvest_servo.control.records import Phase
 from harvest_servo.control.supervisor import SupervisorConfig
-from harvest_servo.experiments.mehta2016_arm import arm_comparison
-from harvest_servo.experiments.mehta2016_claims import evaluate_claims
-from harvest_servo.maths import citrus_bounds as cb
-from harvest_servo.maths import partial_detection as pd
-from harvest_servo.maths.camera import MEHTA_CIH, MEHTA_FIXED, PinholeCamera
-from harvest_servo.maths.depth_from_size import CITRUS, FruitGeometry
-from harvest_servo.maths.disturbance_bounds import GammaBounds, bounding_gammas
-from harvest_servo.maths.fruit_estimate import base_to_cih, fixed_camera_estimate
-from harvest_servo.maths.rotation_error import rotation_error
-from harvest_servo.maths.so3 import project_to_so3, rotation_between
-from harvest_servo.sim.citrus_loop import CitrusScene, LoopTiming, Trace, run_citrus_loop
-from harvest_servo.sim.free_camera import FreeCameraWorld
-from harvest_servo.sim.fruit_motion import PendulumSway
+from harvest_servo.experiments.mehta2016.arm import arm_comparison
+from harvest_servo.experiments.mehta2016.claims import evaluate_claims
+from harvest_servo.analysis import citrus_bounds as cb
+from harvest_servo.analysis import partial_detection as pd
+from harvest_servo.cameras.pinhole import MEHTA_CIH, MEHTA_FIXED, PinholeCamera
+from harvest_servo.analysis.depth_from_size import CITRUS, FruitGeometry
+from harvest_servo.analysis.disturbance_bounds import GammaBounds, bounding_gammas
+from harvest_servo.analysis.fruit_estimate import base_to_cih, fixed_camera_estimate
+from harvest_servo.analysis.rotation_error import rotation_error
+from harvest_servo.geometry.so3 import project_to_so3, rotation_between
+from harvest_servo.worlds.citrus_loop import CitrusScene, LoopTiming, Trace, run_citrus_loop
+from harvest_servo.worlds.free_camera import FreeCameraWorld
+from harvest_servo.worlds.fruit_motion import PendulumSway
 
 # Seed (52), converted from mm to m at this edge.
 SEED_R = project_to_so3(np.array([[0.4698, -0.1955, 0.8608], [0.1710, 0.9769, 0.1285], [-0.8660, 0.0868, 0.4924]]))

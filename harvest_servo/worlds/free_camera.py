@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harvest_servo.maths.se3 import integrate_body_twist
+from harvest_servo.geometry.se3 import integrate_body_twist
 
 
 class FreeCameraWorld:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError, require_finite_array, require_positive
-from harvest_servo.maths.se3 import Pose, inverse_twist_transform, twist_transform
+from harvest_servo.geometry.se3 import Pose, inverse_twist_transform, twist_transform
 from harvest_servo.robots.dh import DHChain, forward_kinematics
 from harvest_servo.robots.resolved_rate import ResolvedRateResult, ResolvedRateSolver, solve_pose
 

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.maths.so3 import sinc, skew
+from harvest_servo.geometry.so3 import sinc, skew
 
 _Z = np.array([0.0, 0.0, 1.0])
 

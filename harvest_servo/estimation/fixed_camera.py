@@ -3,7 +3,7 @@
 From one detection in the fixed camera F_f, the fruit centroid ``p_f`` (px) and silhouette area ``A_p`` (px^2),
 the depth follows from the known fruit size, (5)-(6), and the position from the inverse pinhole model (4):
 ``m_hat_f = z_hat_f A_f^{-1} [p_f; 1]`` (m, in F_f). With the pose of F_f in the robot base F_b it becomes
-``m_hat_b = R_ef m_hat_f + t_ef``; :func:`harvest_servo.maths.fruit_estimate.base_to_cih` then expresses it in
+``m_hat_b = R_ef m_hat_f + t_ef``; :func:`harvest_servo.analysis.fruit_estimate.base_to_cih` then expresses it in
 the camera-in-hand frame for the rotation error (9). Invalid detections give ``valid = False`` and NaN
 positions, which the supervisor turns into ``INVALID_ESTIMATE`` and a zero command.
 """
@@ -14,10 +14,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.maths.camera import PinholeCamera
-from harvest_servo.maths.depth_from_size import FruitGeometry, depth_from_area
-from harvest_servo.maths.fruit_estimate import estimate_from_pixels
-from harvest_servo.maths.se3 import Pose
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area
+from harvest_servo.analysis.fruit_estimate import estimate_from_pixels
+from harvest_servo.geometry.se3 import Pose
 
 
 class FruitEstimate(NamedTuple):

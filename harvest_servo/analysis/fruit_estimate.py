@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_servo.errors import require_positive
-from harvest_servo.maths.camera import PinholeCamera, backproject
+from harvest_servo.cameras.pinhole import PinholeCamera, backproject
 
 
 def fixed_to_cih(m_hat_f: np.ndarray, R_ef: np.ndarray, t_ef: np.ndarray, R_r: np.ndarray, t_r: np.ndarray

@@ -28,16 +28,16 @@ from tqdm import tqdm
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
 from harvest_servo.errors import require_range
-from harvest_servo.experiments.wang_event import EventResult, EventStatus, FailureCause, run_event
-from harvest_servo.maths.dual_camera_gain import (
+from harvest_servo.experiments.wang.event import EventResult, EventStatus, FailureCause, run_event
+from harvest_servo.analysis.dual_camera_gain import (
     PAPER_OPTIMAL_INTERVAL,
     PAPER_Z_EIH_RANGE_M,
     PAPER_Z_ETH_RANGE_M,
     analyze_dual_camera_gain,
 )
-from harvest_servo.maths.harvest_time import PAPER_T0_S, PAPER_TK_S, SimulatedTimeModel
+from harvest_servo.analysis.harvest_time import PAPER_T0_S, PAPER_TK_S, SimulatedTimeModel
 from harvest_servo.robots.scara import DislocationSources, ScaraGeometry, ScaraRobot, inverse_kinematics
-from harvest_servo.sim.tomato_world import (
+from harvest_servo.worlds.tomato_world import (
     HOME_POSITION,
     CameraRig,
     PlantParameters,

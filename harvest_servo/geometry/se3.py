@@ -11,7 +11,7 @@ from typing import NamedTuple
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError
-from harvest_servo.maths.so3 import is_rotation, sinc, skew
+from harvest_servo.geometry.so3 import is_rotation, sinc, skew
 
 
 class Pose(NamedTuple):

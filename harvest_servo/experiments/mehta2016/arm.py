@@ -16,14 +16,14 @@ from typing import Any
 import numpy as np
 
 from harvest_servo.control.gains import GainTable
-from harvest_servo.maths.disturbance_bounds import bounding_gammas
-from harvest_servo.maths.se3 import Pose
-from harvest_servo.maths.so3 import exp_so3
+from harvest_servo.analysis.disturbance_bounds import bounding_gammas
+from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.so3 import exp_so3
 from harvest_servo.robots.panda import panda
-from harvest_servo.sim.arm_world import ArmCameraWorld, ArmStepInfo, place_arm_for_camera
-from harvest_servo.sim.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
-from harvest_servo.sim.free_camera import FreeCameraWorld
-from harvest_servo.sim.fruit_motion import PendulumSway
+from harvest_servo.worlds.arm_world import ArmCameraWorld, ArmStepInfo, place_arm_for_camera
+from harvest_servo.worlds.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
+from harvest_servo.worlds.free_camera import FreeCameraWorld
+from harvest_servo.worlds.fruit_motion import PendulumSway
 
 ARM_FRUIT = np.array([0.60, 0.15, 0.50])
 ARM_CAM_T0 = np.array([0.30, -0.15, 0.45])
@@ -60,7 +60,7 @@ class BatchedArm:
 
 def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> dict[str, Any]:
     """Robust (bounding gammas) and non-robust runs, free-flying vs Panda, 1 kHz camera."""
-    from harvest_servo.experiments.mehta2016 import RunCase, run_metrics  # mehta2016 imports this module
+    from harvest_servo.experiments.mehta2016.reproduction import RunCase, run_metrics  # mehta2016 imports this module
 
     R0, t0 = arm_scene_start()
     stem = 0.4

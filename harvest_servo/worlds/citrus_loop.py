@@ -6,7 +6,7 @@ both must be integer multiples of ``dt``, and the camera period a multiple of th
 A capture reaches the controller ``latency_s`` later (a multiple of ``dt``). Between ticks the command is held.
 
 Per capture the CIH sees the true fruit: centroid ``p = A X / z`` plus Gaussian noise (``pixel_noise_px``), the
-silhouette area of :func:`~harvest_servo.maths.depth_from_size.projected_area` scaled by ``1/xi^2`` (so the
+silhouette area of :func:`~harvest_servo.analysis.depth_from_size.projected_area` scaled by ``1/xi^2`` (so the
 size-based depth estimate is ``z_hat ~ xi z``; ``xi > 1`` models partial detection), valid only when the
 centroid is in the image and the fruit is in front. The fixed camera's estimate follows the fruit with a
 constant bias (``estimate_b0 - fruit_b0``, the seed's [510 392 2650] vs [500 400 2500] mm); it is expressed in
@@ -23,16 +23,16 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from tqdm import tqdm
 
-from harvest_servo.control.fixed_camera_estimator import FixedCameraEstimator
+from harvest_servo.estimation.fixed_camera import FixedCameraEstimator
 from harvest_servo.control.gains import GainTable
 from harvest_servo.control.supervisor import SupervisorConfig, SupervisorState, supervise
 from harvest_servo.errors import require_multiple, require_positive, require_range
-from harvest_servo.maths.camera import PinholeCamera, add_pixel_noise, project
-from harvest_servo.maths.depth_from_size import FruitGeometry, depth_from_area, projected_area
-from harvest_servo.maths.fruit_estimate import base_to_cih
-from harvest_servo.maths.image_jacobian import J_v
-from harvest_servo.maths.se3 import Pose
-from harvest_servo.sim.fruit_motion import PendulumSway
+from harvest_servo.cameras.pinhole import PinholeCamera, add_pixel_noise, project
+from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area, projected_area
+from harvest_servo.analysis.fruit_estimate import base_to_cih
+from harvest_servo.analysis.image_jacobian import J_v
+from harvest_servo.geometry.se3 import Pose
+from harvest_servo.worlds.fruit_motion import PendulumSway
 
 
 class CameraWorld(Protocol):

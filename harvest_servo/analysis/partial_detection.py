@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-from harvest_servo.maths.camera import PinholeCamera
-from harvest_servo.maths.fruit_estimate import chi_u
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.analysis.fruit_estimate import chi_u
 
 
 def worst_case_end_of_rotation(r_hat: float, e_w_inf: float) -> np.ndarray:

@@ -1,1 +1,0 @@
-"""Worlds (layer 3): kinematic simulators behind one small interface."""
