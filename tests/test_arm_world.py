@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from harvest_servo.errors import InvalidParameterError, UnreachableTargetError
-from harvest_servo.geometry.se3 import Pose, integrate_body_twist, inverse_twist_transform, twist_transform
+from harvest_servo.geometry.se3 import SE3, integrate_body_twist, inverse_twist_transform, twist_transform
 from harvest_servo.geometry.so3 import exp_so3, log_so3
 from harvest_servo.robots.dh import forward_kinematics
 from harvest_servo.robots.panda import PANDA_Q_HOME, panda
@@ -15,11 +15,11 @@ from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
 
 CHAIN = panda()
 # camera 6 cm ahead of the flange, looking along the flange z axis, rotated 90 deg about it
-CAM = Pose(exp_so3(np.array([0.0, 0.0, np.pi / 2])), np.array([0.06, 0.0, 0.03]))
+CAM = SE3(exp_so3(np.array([0.0, 0.0, np.pi / 2])), np.array([0.06, 0.0, 0.03]))
 DT = 0.01
 
 
-def _body_twist_fd(P0: Pose, P1: Pose, h: float) -> np.ndarray:
+def _body_twist_fd(P0: SE3, P1: SE3, h: float) -> np.ndarray:
     """Body twist (own frame) between two nearby poses, central-difference style (first order in h)."""
     return np.concatenate([P0.R.T @ (P1.t - P0.t) / h, log_so3(P0.R.T @ P1.R) / h])
 
@@ -35,8 +35,8 @@ def test_eq8_against_finite_differences_of_a_moving_rigid_body() -> None:
         cams = []
         for s in (-h, h):
             R, t = integrate_body_twist(R0, t0, v, w, s)
-            cams.append(Pose(R, t).compose(CAM))
-        cam0 = Pose(R0, t0).compose(CAM)
+            cams.append(SE3(R, t).compose(CAM))
+        cam0 = SE3(R0, t0).compose(CAM)
         cam_fd = np.concatenate([  # central differences, expressed in the camera frame at time 0
             cam0.R.T @ (cams[1].t - cams[0].t) / (2 * h),
             log_so3(cams[0].R.T @ cams[1].R) / (2 * h),
@@ -55,7 +55,7 @@ def test_camera_pose_is_flange_times_hand_eye() -> None:
 @pytest.mark.parametrize("use_tool_solver", [False, True])
 def test_camera_moves_with_the_commanded_camera_frame_twist(use_tool_solver: bool) -> None:
     # the end-effector frame of (8) is the solver's tool (flange by default, or a TCP 0.1 m past it)
-    solver = ResolvedRateSolver(CHAIN, Pose(np.eye(3), np.array([0.0, 0.0, 0.1]))) if use_tool_solver else None
+    solver = ResolvedRateSolver(CHAIN, SE3(np.eye(3), np.array([0.0, 0.0, 0.1]))) if use_tool_solver else None
     world = ArmCameraWorld(CHAIN, PANDA_Q_HOME, CAM, DT, solver)
     v_c, w_c = np.array([0.02, -0.01, 0.03]), np.array([0.05, 0.1, -0.08])
     h = 1e-4
@@ -122,7 +122,7 @@ def test_bad_inputs_are_rejected() -> None:
     with pytest.raises(InvalidParameterError, match=r"q0\[3\] = 0 rad is outside the valid range"):
         ArmCameraWorld(CHAIN, np.zeros(7), CAM, DT)
     with pytest.raises(InvalidParameterError, match=r"cam_in_flange\.R"):
-        ArmCameraWorld(CHAIN, PANDA_Q_HOME, Pose(np.zeros((3, 3)), np.zeros(3)), DT)
+        ArmCameraWorld(CHAIN, PANDA_Q_HOME, SE3(np.zeros((3, 3)), np.zeros(3)), DT)
     with pytest.raises(InvalidParameterError, match=r"solver\.chain"):
         ArmCameraWorld(CHAIN, PANDA_Q_HOME, CAM, DT, ResolvedRateSolver(panda()))
     np.testing.assert_array_equal(world.q, PANDA_Q_HOME)  # nothing moved
@@ -137,7 +137,7 @@ def test_place_arm_for_camera_reaches_the_desired_pose() -> None:
     assert np.linalg.norm(got.t - desired.t) < 1e-6
     assert np.linalg.norm(log_so3(got.R.T @ desired.R)) < 1e-5
     with pytest.raises(UnreachableTargetError):
-        place_arm_for_camera(CHAIN, CAM, Pose(np.eye(3), np.array([0.0, 0.0, 2.5])), restarts=1,
+        place_arm_for_camera(CHAIN, CAM, SE3(np.eye(3), np.array([0.0, 0.0, 2.5])), restarts=1,
                              max_iterations=50)
 
 
@@ -145,7 +145,7 @@ def test_closed_loop_camera_pose_regulation_converges() -> None:
     """A PBVS-like law in the camera frame, v_c = -k R^T (t - t*), w_c = -k log(R*^T R) ... drives the arm."""
     world = ArmCameraWorld(CHAIN, PANDA_Q_HOME, CAM, 0.02)
     P0 = world.camera_pose()
-    goal = Pose(P0.R @ exp_so3(np.array([0.2, -0.1, 0.3])), P0.t + np.array([0.08, -0.05, 0.06]))
+    goal = SE3(P0.R @ exp_so3(np.array([0.2, -0.1, 0.3])), P0.t + np.array([0.08, -0.05, 0.06]))
     k = 2.0
     for _ in range(300):
         P = world.camera_pose()

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harvest_servo.errors import ConfigurationError, HarvestServoError, InvalidParameterError
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import exp_so3, log_so3
 from harvest_servo.robots.dh import DHChain, forward_kinematics, geometric_jacobian, link_poses, manipulability
 from harvest_servo.robots.panda import PANDA_Q_HOME, panda
@@ -16,8 +16,8 @@ from harvest_servo.robots.panda import PANDA_Q_HOME, panda
 CHAIN = panda()
 TOOLS = [
     None,
-    Pose(np.eye(3), np.array([0.0, 0.0, 0.1034])),  # Franka hand TCP
-    Pose(exp_so3(np.array([0.3, -0.2, 0.9])), np.array([0.05, -0.03, 0.08])),  # an eye-in-hand camera
+    SE3(np.eye(3), np.array([0.0, 0.0, 0.1034])),  # Franka hand TCP
+    SE3(exp_so3(np.array([0.3, -0.2, 0.9])), np.array([0.05, -0.03, 0.08])),  # an eye-in-hand camera
 ]
 
 
@@ -52,14 +52,14 @@ def test_link_poses_chain_up_to_the_flange() -> None:
     assert len(poses) == CHAIN.n + 2
     np.testing.assert_allclose(poses[0].t, 0.0)
     np.testing.assert_allclose(poses[1].t, [0.0, 0.0, 0.333], atol=1e-12)
-    last = poses[-2].compose(Pose(np.eye(3), np.array([0.0, 0.0, 0.107])))
+    last = poses[-2].compose(SE3(np.eye(3), np.array([0.0, 0.0, 0.107])))
     np.testing.assert_allclose(poses[-1].t, last.t, atol=1e-12)
     for p in poses:
         np.testing.assert_allclose(p.R @ p.R.T, np.eye(3), atol=1e-12)
 
 
 def test_base_pose_is_applied() -> None:
-    base = Pose(exp_so3(np.array([0.0, 0.0, 0.7])), np.array([1.0, -2.0, 0.5]))
+    base = SE3(exp_so3(np.array([0.0, 0.0, 0.7])), np.array([1.0, -2.0, 0.5]))
     moved = panda(base=base)
     q = PANDA_Q_HOME + 0.1
     expect = base.compose(forward_kinematics(CHAIN, q))
@@ -68,7 +68,7 @@ def test_base_pose_is_applied() -> None:
     np.testing.assert_allclose(got.R, expect.R, atol=1e-12)
 
 
-def _fd_jacobian(chain: DHChain, q: np.ndarray, tool: Pose | None, h: float = 1e-6) -> np.ndarray:
+def _fd_jacobian(chain: DHChain, q: np.ndarray, tool: SE3 | None, h: float = 1e-6) -> np.ndarray:
     J = np.zeros((6, chain.n))
     for i in range(chain.n):
         dq = np.zeros(chain.n)
@@ -93,7 +93,7 @@ def _random_standard_chain(rng: np.random.Generator, n: int) -> DHChain:
         a=rng.uniform(-0.3, 0.3, n), d=rng.uniform(-0.3, 0.3, n), alpha=rng.uniform(-np.pi, np.pi, n),
         theta_offset=rng.uniform(-1, 1, n), q_min=-np.pi * np.ones(n), q_max=np.pi * np.ones(n),
         qdot_max=np.ones(n), convention="standard",
-        flange=Pose(exp_so3(rng.normal(size=3)), rng.normal(size=3) * 0.1),
+        flange=SE3(exp_so3(rng.normal(size=3)), rng.normal(size=3) * 0.1),
     )
 
 
@@ -103,7 +103,7 @@ def _to_modified(std: DHChain) -> DHChain:
     a = np.concatenate([[0.0], std.a[:-1]])
     alpha = np.concatenate([[0.0], std.alpha[:-1]])
     Rx = exp_so3(np.array([std.alpha[-1], 0.0, 0.0]))
-    tail = Pose(Rx, np.array([std.a[-1], 0.0, 0.0]))
+    tail = SE3(Rx, np.array([std.a[-1], 0.0, 0.0]))
     return DHChain(a=a, d=std.d, alpha=alpha, theta_offset=std.theta_offset, q_min=std.q_min, q_max=std.q_max,
                    qdot_max=np.ones(n), convention="modified", flange=tail.compose(std.flange))
 
@@ -114,7 +114,7 @@ def test_standard_and_modified_conventions_agree(seed: int, n: int) -> None:
     rng = np.random.default_rng(seed)
     std = _random_standard_chain(rng, n)
     mod = _to_modified(std)
-    tool = Pose(exp_so3(rng.normal(size=3)), rng.normal(size=3) * 0.1)
+    tool = SE3(exp_so3(rng.normal(size=3)), rng.normal(size=3) * 0.1)
     q = rng.uniform(-np.pi, np.pi, n)
     Ps, Pm = forward_kinematics(std, q, tool), forward_kinematics(mod, q, tool)
     np.testing.assert_allclose(Ps.t, Pm.t, atol=1e-12)
@@ -171,4 +171,4 @@ def test_bad_chain_parameters_are_rejected() -> None:
     with pytest.raises(InvalidParameterError, match="q_home"):
         DHChain(**good, q_home=[2.0])
     with pytest.raises(HarvestServoError, match=r"flange\.R"):
-        DHChain(**good, flange=Pose(2 * np.eye(3), np.zeros(3)))
+        DHChain(**good, flange=SE3(2 * np.eye(3), np.zeros(3)))

@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from harvest_servo.errors import HarvestServoError, InvalidParameterError
 from harvest_servo.cameras.pinhole import MEHTA_CIH, PinholeCamera, add_pixel_noise
 from harvest_servo.analysis.fruit_estimate import base_to_cih, fixed_camera_estimate, fixed_to_cih
-from harvest_servo.geometry.se3 import Pose, integrate_body_twist
+from harvest_servo.geometry.se3 import SE3, integrate_body_twist
 from harvest_servo.geometry.so3 import exp_so3, is_rotation, log_so3, project_to_so3, rotation_between, skew
 
 vec3 = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
@@ -47,12 +47,12 @@ def test_integrate_body_twist_matches_fine_euler():
 
 
 def test_pose_inverse_compose():
-    P = Pose(exp_so3([0.1, 0.2, -0.3]), np.array([1.0, 2.0, 3.0]))
+    P = SE3(exp_so3([0.1, 0.2, -0.3]), np.array([1.0, 2.0, 3.0]))
     I = P.compose(P.inverse())
     np.testing.assert_allclose(I.R, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(I.t, 0, atol=1e-12)
     with pytest.raises(InvalidParameterError):
-        Pose.checked(np.ones((3, 3)), np.zeros(3))
+        SE3.checked(np.ones((3, 3)), np.zeros(3))
 
 
 def test_project_backproject_roundtrip_and_behind():

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harvest_servo.errors import InvalidGainError, InvalidParameterError, UnreachableTargetError
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import exp_so3, log_so3
 from harvest_servo.robots.dh import forward_kinematics, geometric_jacobian
 from harvest_servo.robots.panda import PANDA_Q_HOME, panda
@@ -24,7 +24,7 @@ from harvest_servo.robots.resolved_rate import (
 )
 
 CHAIN = panda()
-CAM = Pose(exp_so3(np.array([0.0, 0.0, np.pi / 2])), np.array([0.05, 0.0, 0.04]))
+CAM = SE3(exp_so3(np.array([0.0, 0.0, np.pi / 2])), np.array([0.05, 0.0, 0.04]))
 DT = 0.01
 
 
@@ -197,7 +197,7 @@ def test_solve_pose_with_random_restarts_reaches_a_far_configuration() -> None:
 
 
 def test_unreachable_target_raises() -> None:
-    far = Pose(np.eye(3), np.array([1.5, 0.0, 0.5]))  # the Panda reaches ~0.86 m from the shoulder
+    far = SE3(np.eye(3), np.array([1.5, 0.0, 0.5]))  # the Panda reaches ~0.86 m from the shoulder
     with pytest.raises(UnreachableTargetError, match="not reachable") as info:
         solve_pose(CHAIN, far, restarts=2, max_iterations=60)
     assert isinstance(info.value, ValueError)
@@ -206,7 +206,7 @@ def test_unreachable_target_raises() -> None:
 
 def test_solve_pose_rejects_bad_inputs() -> None:
     with pytest.raises(InvalidParameterError, match=r"target_pose\.R"):
-        solve_pose(CHAIN, Pose(np.ones((3, 3)), np.zeros(3)))
+        solve_pose(CHAIN, SE3(np.ones((3, 3)), np.zeros(3)))
     with pytest.raises(InvalidParameterError, match=r"q0\[3\]"):
         solve_pose(CHAIN, forward_kinematics(CHAIN, PANDA_Q_HOME), np.zeros(7))
 

@@ -38,7 +38,7 @@ from harvest_servo.errors import (
     require_range,
 )
 from harvest_servo.cameras.pinhole import PinholeCamera
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 
 
 class IbvsStatus(Enum):
@@ -80,7 +80,7 @@ class DualCameraIbvsConfig:
         require_positive("max_correction_px", self.max_correction_px)
 
 
-def eth_pixel_to_base(m_px: tuple[float, float], depth_m: float, cam: PinholeCamera, eth_pose: Pose
+def eth_pixel_to_base(m_px: tuple[float, float], depth_m: float, cam: PinholeCamera, eth_pose: SE3
                       ) -> np.ndarray:
     """(1)-(2): ``p^B = ^B R_F M_F^{-1}(z) m^F + ^B t_F`` (m)."""
     z = float(depth_m)
@@ -91,7 +91,7 @@ def eth_pixel_to_base(m_px: tuple[float, float], depth_m: float, cam: PinholeCam
 class DualCameraIbvs:
     """The discrete law with its per-event state ``m_d^F(k)``, ``z_F`` and the running sum of ``u`` (9)."""
 
-    def __init__(self, config: DualCameraIbvsConfig, eth_camera: PinholeCamera, eth_pose: Pose,
+    def __init__(self, config: DualCameraIbvsConfig, eth_camera: PinholeCamera, eth_pose: SE3,
                  reachable: Callable[[np.ndarray], bool] | None = None) -> None:
         self.config = config
         self.cam = eth_camera

@@ -17,7 +17,7 @@ import numpy as np
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area
 from harvest_servo.analysis.fruit_estimate import estimate_from_pixels
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 
 
 class FruitEstimate(NamedTuple):
@@ -30,9 +30,9 @@ class FruitEstimate(NamedTuple):
 class FixedCameraEstimator:
     """Size-based fruit localisation with a calibrated fixed camera; vectorised over detections."""
 
-    def __init__(self, cam: PinholeCamera, pose_in_base: Pose, fruit: FruitGeometry) -> None:
+    def __init__(self, cam: PinholeCamera, pose_in_base: SE3, fruit: FruitGeometry) -> None:
         self.cam = cam
-        self.pose = Pose.checked(pose_in_base.R, pose_in_base.t, "pose_in_base")
+        self.pose = SE3.checked(pose_in_base.R, pose_in_base.t, "pose_in_base")
         self.fruit = fruit
 
     def estimate(self, p_f_px: np.ndarray, area_px2: np.ndarray | float) -> FruitEstimate:

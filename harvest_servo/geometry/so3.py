@@ -68,6 +68,24 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return out
 
 
+def rot_x(theta: float) -> np.ndarray:
+    """Rotation by ``theta`` (rad) about x (right-hand rule)."""
+    c, s = float(np.cos(theta)), float(np.sin(theta))
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(theta: float) -> np.ndarray:
+    """Rotation by ``theta`` (rad) about y (right-hand rule)."""
+    c, s = float(np.cos(theta)), float(np.sin(theta))
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(theta: float) -> np.ndarray:
+    """Rotation by ``theta`` (rad) about z (right-hand rule). The one z-rotation of the library."""
+    c, s = float(np.cos(theta)), float(np.sin(theta))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Smallest rotation matrix ``R`` with ``R @ a/|a| == b/|b|`` (single vectors)."""
     a = np.asarray(a, float) / np.linalg.norm(a)

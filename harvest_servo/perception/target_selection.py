@@ -20,7 +20,7 @@ import numpy as np
 from harvest_servo.control.dual_camera_ibvs import eth_pixel_to_base
 from harvest_servo.errors import require_range
 from harvest_servo.cameras.pinhole import PinholeCamera
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.robots.scara import ScaraGeometry, is_reachable
 
 
@@ -67,7 +67,7 @@ class TargetSelection:
 class ReachableImageRegion:
     """``S_i``: membership test for ETH detections, using the nominal kinematics and calibration."""
 
-    def __init__(self, camera: PinholeCamera, eth_pose: Pose, geometry: ScaraGeometry,
+    def __init__(self, camera: PinholeCamera, eth_pose: SE3, geometry: ScaraGeometry,
                  standoff_m: float = 0.04, approach_m: float = 0.05) -> None:
         self.camera = camera
         self.eth_pose = eth_pose

@@ -6,7 +6,7 @@ Conventions
 -----------
 * SI units: metres, radians, rad/s.
 * A pose ``(R, t)`` of frame B in frame A maps B-coordinates to A-coordinates, ``x_A = R x_B + t``
-  (:class:`harvest_servo.geometry.se3.Pose`).
+  (:class:`harvest_servo.geometry.se3.SE3`).
 * Frames: ``base`` (world-fixed) -> link frames ``1..n`` -> ``flange`` (fixed offset after the last link) ->
   optional ``tool`` (a fixed transform expressed in the flange frame, e.g. a camera or a gripper TCP).
 * ``convention="modified"`` (Craig; used by Franka's published Panda table): row ``i`` holds
@@ -29,15 +29,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError, require_finite_array, require_option
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 
 DH_CONVENTIONS = ("modified", "standard")
 
 
-def _as_pose(pose: Pose | None, name: str) -> Pose:
+def _as_pose(pose: SE3 | None, name: str) -> SE3:
     if pose is None:
-        return Pose.identity()
-    return Pose.checked(pose[0], pose[1], name=name)
+        return SE3.identity()
+    return SE3.checked(pose.R, pose.t, name=name)
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,8 +53,8 @@ class DHChain:
         qdot_max: joint speed limits (rad/s, > 0); the allowed speed of joint ``i`` is ``|qdot_i| <= qdot_max[i]``.
         q_home: a neutral posture inside the limits (rad), used as the default null-space posture target.
         convention: ``"modified"`` (Craig) or ``"standard"``.
-        flange: pose of the flange frame in the last link frame (``Pose``).
-        base: pose of the chain's link-0 frame in the world/base frame (``Pose``).
+        flange: pose of the flange frame in the last link frame (``SE3``).
+        base: pose of the chain's link-0 frame in the world/base frame (``SE3``).
         name: a label.
     """
 
@@ -67,8 +67,8 @@ class DHChain:
     q_home: np.ndarray | None = None
     theta_offset: np.ndarray | None = None
     convention: str = "modified"
-    flange: Pose = field(default_factory=Pose.identity)
-    base: Pose = field(default_factory=Pose.identity)
+    flange: SE3 = field(default_factory=SE3.identity)
+    base: SE3 = field(default_factory=SE3.identity)
     name: str = "dh_chain"
 
     def __post_init__(self) -> None:
@@ -151,23 +151,23 @@ def _rot_z(th: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def link_transform(convention: str, a: float, d: float, alpha: float, theta: float) -> Pose:
+def link_transform(convention: str, a: float, d: float, alpha: float, theta: float) -> SE3:
     """One DH link transform ``T_{i-1,i}`` (see the module doc for both conventions)."""
     if convention == "modified":
         Rx = _rot_x(alpha)
         R = Rx @ _rot_z(theta)
         t = np.array([a, 0.0, 0.0]) + Rx @ np.array([0.0, 0.0, d])
-        return Pose(R, t)
+        return SE3(R, t)
     if convention == "standard":
         Rz = _rot_z(theta)
         R = Rz @ _rot_x(alpha)
         t = Rz @ np.array([a, 0.0, 0.0]) + np.array([0.0, 0.0, d])
-        return Pose(R, t)
+        return SE3(R, t)
     require_option("convention", convention, DH_CONVENTIONS)
     raise AssertionError("unreachable")  # pragma: no cover
 
 
-def link_poses(chain: DHChain, q: object) -> list[Pose]:
+def link_poses(chain: DHChain, q: object) -> list[SE3]:
     """Poses in the base frame of ``[frame 0, frame 1, ..., frame n, flange]`` (``n + 2`` poses).
 
     Frame 0 is the chain's base (``chain.base``); frame ``i`` is the DH frame of link ``i``.
@@ -183,8 +183,8 @@ def link_poses(chain: DHChain, q: object) -> list[Pose]:
     return out
 
 
-def forward_kinematics(chain: DHChain, q: object, tool: Pose | None = None) -> Pose:
-    """Pose of the tool frame (the flange if ``tool`` is None) in the base frame.
+def forward_kinematics(chain: DHChain, q: object, tool: SE3 | None = None) -> SE3:
+    """SE3 of the tool frame (the flange if ``tool`` is None) in the base frame.
 
     ``tool`` is the pose of the tool frame expressed in the flange frame (``x_flange = R_tool x_tool + t_tool``).
     """
@@ -194,7 +194,7 @@ def forward_kinematics(chain: DHChain, q: object, tool: Pose | None = None) -> P
     return flange.compose(_as_pose(tool, "tool"))
 
 
-def joint_axes(chain: DHChain, q: object) -> tuple[np.ndarray, np.ndarray, list[Pose]]:
+def joint_axes(chain: DHChain, q: object) -> tuple[np.ndarray, np.ndarray, list[SE3]]:
     """Unit axes ``z`` (n, 3) and a point ``o`` (n, 3) on each joint axis, in the base frame, plus the link poses."""
     poses = link_poses(chain, q)
     n = chain.n
@@ -205,7 +205,7 @@ def joint_axes(chain: DHChain, q: object) -> tuple[np.ndarray, np.ndarray, list[
     return z, o, poses
 
 
-def geometric_jacobian(chain: DHChain, q: object, tool: Pose | None = None) -> np.ndarray:
+def geometric_jacobian(chain: DHChain, q: object, tool: SE3 | None = None) -> np.ndarray:
     """Geometric Jacobian (6 x n) of the tool frame, expressed in the base frame.
 
     Rows ``[0:3]`` map ``qdot`` to the linear velocity (m/s) of the tool-frame origin, rows ``[3:6]`` to the

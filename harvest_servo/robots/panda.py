@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.robots.dh import DHChain
 
 # Modified DH rows i = 1..7: (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]); theta_i = q_i.
@@ -32,7 +32,7 @@ PANDA_QDOT_MAX = np.array([2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.610
 PANDA_Q_HOME = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 
 
-def panda(base: Pose | None = None) -> DHChain:
+def panda(base: SE3 | None = None) -> DHChain:
     """The Panda chain (modified DH, flange offset 0.107 m), with its datasheet limits and home posture.
 
     ``base`` is the pose of the robot's base (link-0) frame in the world frame (identity by default).
@@ -46,7 +46,7 @@ def panda(base: Pose | None = None) -> DHChain:
         qdot_max=PANDA_QDOT_MAX.copy(),
         q_home=PANDA_Q_HOME.copy(),
         convention="modified",
-        flange=Pose(np.eye(3), np.array([0.0, 0.0, PANDA_FLANGE_D])),
-        base=Pose.identity() if base is None else base,
+        flange=SE3(np.eye(3), np.array([0.0, 0.0, PANDA_FLANGE_D])),
+        base=SE3.identity() if base is None else base,
         name="franka_panda",
     )

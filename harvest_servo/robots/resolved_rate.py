@@ -40,7 +40,7 @@ from harvest_servo.errors import (
     require_positive,
     require_range,
 )
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import log_so3
 from harvest_servo.robots.dh import DHChain, forward_kinematics, geometric_jacobian
 
@@ -175,9 +175,9 @@ class ResolvedRateSolver:
     Stateless apart from its settings; :meth:`solve` is a pure function of ``(q, twist, dt)``.
     """
 
-    def __init__(self, chain: DHChain, tool: Pose | None = None, config: ResolvedRateConfig | None = None):
+    def __init__(self, chain: DHChain, tool: SE3 | None = None, config: ResolvedRateConfig | None = None):
         self.chain = chain
-        self.tool = Pose.identity() if tool is None else Pose.checked(tool[0], tool[1], name="tool")
+        self.tool = SE3.identity() if tool is None else SE3.checked(tool.R, tool.t, name="tool")
         self.config = ResolvedRateConfig() if config is None else config
         if self.config.posture is None:
             self.posture = chain.q_home.copy()
@@ -287,16 +287,16 @@ class IKSolution:
     restarts: int
 
 
-def pose_error(current: Pose, target: Pose) -> np.ndarray:
+def pose_error(current: SE3, target: SE3) -> np.ndarray:
     """Base-frame error twist ``[p_t - p; log(R_t R^T)]`` taking ``current`` to ``target`` (m, rad)."""
     return np.concatenate([target.t - current.t, log_so3(target.R @ current.R.T)])
 
 
 def solve_pose(
     chain: DHChain,
-    target_pose: Pose,
+    target_pose: SE3,
     q0: object | None = None,
-    tool: Pose | None = None,
+    tool: SE3 | None = None,
     *,
     position_tol: float = 1e-6,
     rotation_tol: float = 1e-5,
@@ -323,7 +323,7 @@ def solve_pose(
         UnreachableTargetError: no start converged to ``position_tol`` (m) and ``rotation_tol`` (rad).
         InvalidParameterError: bad ``target_pose``, ``q0`` (outside the limits) or settings.
     """
-    target = Pose.checked(target_pose[0], target_pose[1], name="target_pose")
+    target = SE3.checked(target_pose.R, target_pose.t, name="target_pose")
     q_start = chain.q_home.copy() if q0 is None else chain.check_limits(q0, "q0", tol=1e-12)
     require_positive("position_tol", position_tol)
     require_positive("rotation_tol", rotation_tol)

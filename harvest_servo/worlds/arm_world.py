@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError, require_finite_array, require_positive
-from harvest_servo.geometry.se3 import Pose, inverse_twist_transform, twist_transform
+from harvest_servo.geometry.se3 import SE3, inverse_twist_transform, twist_transform
 from harvest_servo.robots.dh import DHChain, forward_kinematics
 from harvest_servo.robots.resolved_rate import ResolvedRateResult, ResolvedRateSolver, solve_pose
 
@@ -72,11 +72,11 @@ class ArmCameraWorld:
             Defaults to a solver of the flange frame with default settings.
     """
 
-    def __init__(self, chain: DHChain, q0: object, cam_in_flange: Pose, dt: float,
+    def __init__(self, chain: DHChain, q0: object, cam_in_flange: SE3, dt: float,
                  solver: ResolvedRateSolver | None = None):
         self.chain = chain
         self._q = chain.check_limits(q0, "q0").copy()
-        self.cam_in_flange = Pose.checked(cam_in_flange[0], cam_in_flange[1], name="cam_in_flange")
+        self.cam_in_flange = SE3.checked(cam_in_flange.R, cam_in_flange.t, name="cam_in_flange")
         self.dt = require_positive("dt", dt)
         self.solver = ResolvedRateSolver(chain) if solver is None else solver
         if self.solver.chain is not chain:
@@ -97,12 +97,12 @@ class ArmCameraWorld:
         """Teleport the arm to ``q`` (rad, inside the limits)."""
         self._q = self.chain.check_limits(q, "q").copy()
 
-    def camera_pose(self) -> Pose:
-        """Pose of the camera frame in the base frame (``x_base = R x_cam + t``)."""
+    def camera_pose(self) -> SE3:
+        """SE3 of the camera frame in the base frame (``x_base = R x_cam + t``)."""
         return forward_kinematics(self.chain, self._q, self.cam_in_flange)
 
-    def flange_pose(self) -> Pose:
-        """Pose of the flange frame in the base frame."""
+    def flange_pose(self) -> SE3:
+        """SE3 of the flange frame in the base frame."""
         return forward_kinematics(self.chain, self._q)
 
     def apply_camera_twist(self, v_c: object, w_c: object, dt: float | None = None) -> ArmStepInfo:
@@ -142,7 +142,7 @@ class ArmCameraWorld:
         )
 
 
-def place_arm_for_camera(chain: DHChain, cam_in_flange: Pose, desired_camera_pose: Pose,
+def place_arm_for_camera(chain: DHChain, cam_in_flange: SE3, desired_camera_pose: SE3,
                          q_seed: object | None = None, **ik_options: Any) -> np.ndarray:
     """Joint configuration (rad) putting the camera at ``desired_camera_pose`` (camera in the base frame).
 

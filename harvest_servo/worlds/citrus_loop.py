@@ -31,7 +31,7 @@ from harvest_servo.cameras.pinhole import PinholeCamera, add_pixel_noise, projec
 from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area, projected_area
 from harvest_servo.analysis.fruit_estimate import base_to_cih
 from harvest_servo.analysis.image_jacobian import J_v
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.worlds.fruit_motion import PendulumSway
 
 
@@ -87,7 +87,7 @@ class CitrusScene:
     # If given, the fixed camera (intrinsics, pose in the base frame) observes the true fruit at every controller
     # tick with ``pixel_noise_px`` noise and the estimate comes from (4)-(6) (``FixedCameraEstimator``) instead
     # of the constant bias ``estimate_b0 - fruit_b0``.
-    fixed_camera: tuple[PinholeCamera, Pose] | None = None
+    fixed_camera: tuple[PinholeCamera, SE3] | None = None
 
     def fruit_position(self, t: float) -> np.ndarray:
         return self.fruit_b0 + self.motion.offset(t)

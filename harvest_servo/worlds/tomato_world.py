@@ -38,8 +38,8 @@ import numpy as np
 from harvest_servo.perception.target_selection import EthDetection
 from harvest_servo.errors import InvalidParameterError, require_positive, require_range
 from harvest_servo.cameras.pinhole import PinholeCamera
-from harvest_servo.geometry.se3 import Pose
-from harvest_servo.geometry.so3 import exp_so3
+from harvest_servo.geometry.se3 import SE3
+from harvest_servo.geometry.so3 import exp_so3, rot_z
 from harvest_servo.robots.scara import MoveOutcome, ScaraRobot, forward_kinematics
 
 #: ETH depth camera (RealSense-D455-like at 640x480) and EIH webcam (~65 deg HFOV) intrinsics (px).
@@ -48,14 +48,9 @@ EIH_CAMERA = PinholeCamera(500.0, 500.0, 320.0, 240.0, 640, 480)
 #: ^B R_F of a camera looking along +y_B with image v pointing down (-z_B): x_F = x_B, y_F = -z_B, z_F = y_B.
 R_B_LOOK_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 #: Nominal ETH pose in the base (m): on top of the lift, behind and above the arm.
-ETH_POSE_NOMINAL = Pose(R_B_LOOK_Y, np.array([-0.20, -0.28, 0.70]))
+ETH_POSE_NOMINAL = SE3(R_B_LOOK_Y, np.array([-0.20, -0.28, 0.70]))
 #: The seed's initial gripper pose (Table I, k = 0), m.
 HOME_POSITION = np.array([-0.368, 0.141, 0.36])
-
-
-def rot_z(theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 class OccluderKind(Enum):
@@ -73,15 +68,15 @@ class CameraRig:
 
     eth: PinholeCamera = ETH_CAMERA
     eih: PinholeCamera = EIH_CAMERA
-    eth_pose_nominal: Pose = ETH_POSE_NOMINAL
+    eth_pose_nominal: SE3 = ETH_POSE_NOMINAL
     eih_rotation_rad: float = -math.pi / 2  # ^F R_E about z (EIH aligned with the gripper frame {X})
     eih_setback_m: float = 0.10  # EIH optical centre behind the gripper reference point
 
     def __post_init__(self) -> None:
         require_range("eih_setback_m", self.eih_setback_m, 0.0, 0.5)
 
-    def eth_pose_true(self, rotation_error: np.ndarray, translation_error: np.ndarray) -> Pose:
-        return Pose(exp_so3(np.asarray(rotation_error, float)) @ self.eth_pose_nominal.R,
+    def eth_pose_true(self, rotation_error: np.ndarray, translation_error: np.ndarray) -> SE3:
+        return SE3(exp_so3(np.asarray(rotation_error, float)) @ self.eth_pose_nominal.R,
                     self.eth_pose_nominal.t + np.asarray(translation_error, float))
 
 
@@ -359,12 +354,12 @@ class TomatoWorld:
         self._w = w / w.sum()
 
     # --- cameras -------------------------------------------------------------------------------------------
-    def eih_pose_true(self) -> Pose:
+    def eih_pose_true(self) -> SE3:
         pose = self.robot.true_pose()
         R = pose.R @ rot_z(self.robot.dislocation.eih_yaw_error_rad)
-        return Pose(R, pose.position - self.rig.eih_setback_m * pose.R[:, 2])
+        return SE3(R, pose.position - self.rig.eih_setback_m * pose.R[:, 2])
 
-    def _views(self, cam: PinholeCamera, pose: Pose) -> list[TomatoView]:
+    def _views(self, cam: PinholeCamera, pose: SE3) -> list[TomatoView]:
         Rt = pose.R.T
         to_cam = lambda x: Rt @ (np.asarray(x, float) - pose.t)  # noqa: E731
         du, dv = self._disc

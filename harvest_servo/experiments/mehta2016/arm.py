@@ -17,7 +17,7 @@ import numpy as np
 
 from harvest_servo.control.gains import GainTable
 from harvest_servo.analysis.disturbance_bounds import bounding_gammas
-from harvest_servo.geometry.se3 import Pose
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import exp_so3
 from harvest_servo.robots.panda import panda
 from harvest_servo.worlds.arm_world import ArmCameraWorld, ArmStepInfo, place_arm_for_camera
@@ -27,7 +27,7 @@ from harvest_servo.worlds.fruit_motion import PendulumSway
 
 ARM_FRUIT = np.array([0.60, 0.15, 0.50])
 ARM_CAM_T0 = np.array([0.30, -0.15, 0.45])
-CAM_IN_FLANGE = Pose(np.eye(3), np.array([0.0, 0.0, 0.05]))
+CAM_IN_FLANGE = SE3(np.eye(3), np.array([0.0, 0.0, 0.05]))
 
 
 def arm_scene_start() -> tuple[np.ndarray, np.ndarray]:
@@ -74,7 +74,7 @@ def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> d
     gb = bounding_gammas(float(motion.max_speed()), cam.fx, cam.fy, cfg.z_d / cfg.gains.alpha, image_radius, r_min,
                          cfg.gains.alpha, 1.0, np.pi / 4)
     chain = panda()
-    q0 = place_arm_for_camera(chain, CAM_IN_FLANGE, Pose(R0, t0))
+    q0 = place_arm_for_camera(chain, CAM_IN_FLANGE, SE3(R0, t0))
     duration = 3.0 if quick else 6.0
     timing = LoopTiming(dt=1e-3, controller_period=1e-3, camera_period=1e-3, duration_s=duration)
     out: dict[str, Any] = {"scene": {"fruit_m": ARM_FRUIT.tolist(), "camera_start_m": t0.tolist(),
