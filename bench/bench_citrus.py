@@ -8,13 +8,13 @@ import timeit
 
 import numpy as np
 
+from harvest_servo.analysis.depth_from_size import CITRUS
+from harvest_servo.cameras.pinhole import MEHTA_CIH
 from harvest_servo.control.gains import MEHTA_SIMULATION, GainTable
 from harvest_servo.control.records import CihDetection
 from harvest_servo.control.robust_rotation import RobustRotationController
 from harvest_servo.control.robust_translation import RobustTranslationController
 from harvest_servo.control.supervisor import Supervisor, SupervisorConfig
-from harvest_servo.cameras.pinhole import MEHTA_CIH
-from harvest_servo.analysis.depth_from_size import CITRUS
 
 
 def _per_call_us(fn, number: int = 20000, repeat: int = 5) -> float:
@@ -23,7 +23,7 @@ def _per_call_us(fn, number: int = 20000, repeat: int = 5) -> float:
 
 def control_step() -> dict[str, float]:
     cam, g = MEHTA_CIH, MEHTA_SIMULATION
-    tr = RobustTranslationController(g, cam.fx, cam.fy, cam.u0, cam.v0, 0.15)
+    tr = RobustTranslationController(g, cam, 0.15)
     rot = RobustRotationController(g)
     sup = Supervisor(cam, g, CITRUS, SupervisorConfig(), dt=1e-3)
     p = np.array([170.0, 100.0])

@@ -13,8 +13,8 @@ import numpy as np
 
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvs, DualCameraIbvsConfig
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
-from harvest_servo.experiments.wang.reproduction import WangSetup
 from harvest_servo.experiments.wang.event import run_event
+from harvest_servo.experiments.wang.reproduction import WangSetup
 from harvest_servo.worlds.tomato_world import ETH_CAMERA, ETH_POSE_NOMINAL, TomatoWorld, sample_scene
 
 

@@ -1,4 +1,4 @@
-"""Layers never import upward (../shared/ARCHITECTURE.md): geometry/cameras/analysis <- stages <- worlds <- experiments <- edges."""
+"""Layers never import upward (../shared/ARCHITECTURE.md): geometry/cameras/analysis <- stages <- worlds <- edges."""
 
 import ast
 import pathlib

@@ -3,10 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from harvest_servo.control.gains import MEHTA_SIMULATION
-from harvest_servo.errors import InvalidParameterError
 from harvest_servo.analysis import citrus_bounds as cb
 from harvest_servo.analysis.disturbance_bounds import bounding_gammas
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.control.gains import MEHTA_SIMULATION
+from harvest_servo.errors import InvalidParameterError
 
 g = MEHTA_SIMULATION
 
@@ -64,7 +65,7 @@ def test_gain_design_inverts_the_bound(rigorous):
 
 def test_bounding_gammas_bound_the_image_velocity():
     rng = np.random.default_rng(0)
-    gb = bounding_gammas(0.5, 380.0, 384.0, 0.14, 200.0, 1.5, 1.1)
+    gb = bounding_gammas(0.5, PinholeCamera(380.0, 384.0, 160.0, 120.0, 320, 240), 0.14, 200.0, 1.5, 1.1)
     for _ in range(500):
         z = rng.uniform(0.14, 2.0)
         d = rng.normal(size=2)

@@ -1,102 +1,117 @@
-"""Closed-loop behaviour of the citrus visual servo on the free-flying camera."""
+"""Closed-loop behaviour of the citrus system (stages on the runner) on the free-flying camera."""
 
 from dataclasses import replace
 
 import numpy as np
-import pytest
 
-from harvest_servo.errors import InvalidParameterError
-from harvest_servo.experiments.mehta2016.reproduction import (
-    Mehta2016Config,
-    RunCase,
-    gammas_for,
-    paper_gammas,
-    run_metrics,
-    simulate_cases,
-)
-from harvest_servo.worlds.citrus_loop import LoopTiming
+from harvest_servo.analysis.depth_from_size import CITRUS, FruitGeometry
+from harvest_servo.analysis.disturbance_bounds import bounding_gammas
+from harvest_servo.cameras.pinhole import MEHTA_CIH, MEHTA_FIXED
+from harvest_servo.control.gains import MEHTA_SIMULATION, GainTable
+from harvest_servo.control.rotate_then_translate import SwitchingConfig
+from harvest_servo.geometry.se3 import SE3
+from harvest_servo.geometry.so3 import project_to_so3
+from harvest_servo.safety.limits import TwistLimits
+from harvest_servo.scenarios.citrus import CitrusTiming, run_citrus
+from harvest_servo.stages.records import Phase, Status
+from harvest_servo.worlds.citrus_world import CitrusScene
 from harvest_servo.worlds.fruit_motion import PendulumSway
 
-CFG = replace(Mehta2016Config(), duration_s=6.0)
+R0 = project_to_so3(np.array([[0.4698, -0.1955, 0.8608], [0.1710, 0.9769, 0.1285], [-0.8660, 0.0868, 0.4924]]))
+T0 = np.array([0.02, 0.06, 0.65])
+FRUIT = np.array([0.5, 0.4, 2.5])
+ESTIMATE = np.array([0.51, 0.392, 2.65])
+FAST = TwistLimits(v_max=50.0, w_max=50.0)
+SW = SwitchingConfig(halt_on_proximity=False)
 
 
-def _run(cases, hz=1000.0, seed=0, cfg=CFG):
-    tr = simulate_cases(cfg, cases, hz, np.random.default_rng(seed))
-    return tr, [run_metrics(tr, b, cfg, c) for b, c in enumerate(cases)]
+def _scene(stems, estimate=ESTIMATE):
+    B = len(stems)
+    return CitrusScene(np.repeat(FRUIT[None], B, 0), np.repeat(estimate[None], B, 0),
+                       PendulumSway(np.asarray(stems, float)), CITRUS)
+
+
+def _run(stems, robust, hz=1000.0, duration=6.0, seed=0, gammas=None, limits=FAST, sw=SW, latency=0.0):
+    g = MEHTA_SIMULATION if gammas is None else MEHTA_SIMULATION.with_gammas(*gammas)
+    table = GainTable.stack([g] * len(stems), robust)
+    B = len(stems)
+    timing = CitrusTiming.at_camera_rate(hz, duration, latency_s=latency)
+    pose0 = SE3(np.repeat(R0[None], B, 0), np.repeat(T0[None], B, 0))
+    tr, _ = run_citrus(_scene(stems), MEHTA_CIH, table, sw, timing, np.random.default_rng(seed),
+                       camera_pose0=pose0, limits=limits)
+    return tr
+
+
+def _steady_rms(tr, b, window=2.0):
+    steady = tr.t >= tr.t[-1] - window
+    n = np.linalg.norm(tr.p_true[steady, b] - MEHTA_CIH.principal_point, axis=-1)
+    return float(np.sqrt(np.mean(n**2)))
+
+
+def _reached(tr, b, z_d=0.15):
+    return bool(np.any((tr.z_true[:, b] > 0) & (tr.z_true[:, b] <= z_d) & (tr.lateral_true[:, b] <= CITRUS.radius)))
+
+
+def _gammas(stem):
+    m = PendulumSway(stem)
+    return bounding_gammas(float(m.max_speed()), MEHTA_CIH, 0.15 / 1.1, MEHTA_CIH.image_radius_px,
+                           float(np.linalg.norm(FRUIT - T0) - m.sweep()), 1.1, 1.0, 0.8)
 
 
 def test_stationary_fruit_converges_with_both_controllers():
-    g = paper_gammas(CFG.gains)
-    _, ms = _run([RunCase("robust", "paper", 0.0, 1000.0, g), RunCase("nonrobust", "paper", 0.0, 1000.0, g)],
-                 cfg=replace(CFG, duration_s=8.0))
-    for m in ms:
-        assert m["reached"], m
-        assert m["steady_rms_px"] < 1.0
-        assert abs(m["final_depth_error_mm"] + CFG.z_d * 1e3 * (1 - 1 / CFG.gains.alpha)) < 5.0  # z -> z_d/alpha
-    # the robust rotation term makes the rotation phase much faster (gamma_w = 2 rad/s)
-    assert ms[0]["t_switch_s"] < 0.5 * ms[1]["t_switch_s"]
+    tr = _run([0.0, 0.0], [True, False], duration=8.0)
+    for b in (0, 1):
+        assert _reached(tr, b) and _steady_rms(tr, b) < 1.0
+        assert abs(tr.z_true[-1, b] - 0.15 / 1.1) < 5e-3  # z -> z_d / alpha
+    t_switch = [tr.t[np.argmax(tr.phase[:, b] >= Phase.TRANSLATE)] for b in (0, 1)]
+    assert t_switch[0] < 0.5 * t_switch[1]  # the robust rotation term (gamma_w = 2 rad/s) is much faster
 
 
 def test_robust_beats_nonrobust_under_fruit_motion():
-    stem = 0.4  # d_c = 139 mm
-    gb = gammas_for(CFG, PendulumSway(stem))
-    _, (rob, non) = _run([RunCase("robust", "bounding", stem, 1000.0, gb),
-                          RunCase("nonrobust", "bounding", stem, 1000.0, gb)])
-    assert rob["gamma_p_holds"]
-    assert rob["reached"] and not non["reached"]
-    assert rob["steady_rms_px"] < 0.1 * non["steady_rms_px"]
-    assert rob["steady_rms_px"] < 5.0
-
-
-def test_paper_gammas_do_not_bound_the_disturbance():
-    stem = 0.4
-    _, (m,) = _run([RunCase("robust", "paper", stem, 1000.0, paper_gammas(CFG.gains))])
-    assert m["max_dp_px_s"] > 10 * CFG.gains.gamma_p
-    assert m["gamma_p_holds"] is False
+    gb = _gammas(0.4)  # d_c = 139 mm
+    tr = _run([0.4, 0.4], [True, False], gammas=gb)
+    assert _reached(tr, 0) and not _reached(tr, 1)
+    assert _steady_rms(tr, 0) < 5.0 and _steady_rms(tr, 0) < 0.1 * _steady_rms(tr, 1)
 
 
 def test_deterministic_given_seed_and_noise_matters():
-    g = paper_gammas(CFG.gains)
-    c = [RunCase("robust", "paper", 0.2, 1000.0, g)]
-    cfg = replace(CFG, duration_s=1.0)
-    a, _ = _run(c, seed=5, cfg=cfg)
-    b, _ = _run(c, seed=5, cfg=cfg)
-    d, _ = _run(c, seed=6, cfg=cfg)
+    a = _run([0.2], [True], duration=1.0, seed=5)
+    b = _run([0.2], [True], duration=1.0, seed=5)
+    d = _run([0.2], [True], duration=1.0, seed=6)
     np.testing.assert_array_equal(a.cam_t, b.cam_t)
     assert not np.array_equal(a.cam_t, d.cam_t)
 
 
 def test_low_camera_rate_degrades_bounding_case():
-    stem = 0.4
-    gb = gammas_for(CFG, PendulumSway(stem))
-    _, (fast,) = _run([RunCase("robust", "bounding", stem, 1000.0, gb)])
-    _, (slow,) = _run([RunCase("robust", "bounding", stem, 30.0, gb)], hz=30.0)
-    assert slow["steady_rms_px"] > 3 * fast["steady_rms_px"]
+    gb = _gammas(0.4)
+    fast = _run([0.4], [True], gammas=gb)
+    slow = _run([0.4], [True], hz=30.0, gammas=gb)
+    assert _steady_rms(slow, 0) > 3 * _steady_rms(fast, 0)
 
 
-def test_timing_multiples_checked():
-    with pytest.raises(InvalidParameterError, match="controller_period"):
-        LoopTiming(dt=1e-3, controller_period=1.5e-3, camera_period=3e-3)
-    with pytest.raises(InvalidParameterError, match="camera_period"):
-        LoopTiming(dt=1e-3, controller_period=2e-3, camera_period=3e-3)
-    assert LoopTiming.at_camera_rate(30.0).steps == 24000
-
-
-def test_latency_and_saturation_options_keep_commands_finite_and_limited():
-    from harvest_servo.control.gains import GainTable
-    from harvest_servo.control.supervisor import SupervisorConfig
-    from harvest_servo.experiments.mehta2016.reproduction import SEED_CAM_T, SEED_R, make_scene
-    from harvest_servo.cameras.pinhole import MEHTA_CIH
-    from harvest_servo.worlds.citrus_loop import run_citrus_loop
-    from harvest_servo.worlds.free_camera import FreeCameraWorld
-
-    cfg = SupervisorConfig(v_max=0.5, w_max=1.0)
-    world = FreeCameraWorld(SEED_R[None], SEED_CAM_T[None])
-    scene = make_scene(CFG, np.array([0.3]))
-    timing = LoopTiming(dt=1e-3, controller_period=1e-3, camera_period=1e-2, latency_s=0.02, duration_s=3.0)
-    tr = run_citrus_loop(world, scene, MEHTA_CIH, GainTable.stack([CFG.gains], [True]), cfg, timing,
-                         np.random.default_rng(0))
+def test_latency_and_default_limits_keep_commands_finite_and_limited():
+    lim = TwistLimits(v_max=0.5, w_max=1.0)
+    tr = _run([0.3], [True], hz=100.0, duration=3.0, limits=lim, latency=0.02)
     assert np.all(np.isfinite(tr.v_c)) and np.all(np.isfinite(tr.w_c))
     assert np.max(np.linalg.norm(tr.v_c, axis=-1)) <= 0.5 + 1e-9
     assert np.max(np.linalg.norm(tr.w_c, axis=-1)) <= 1.0 + 1e-9
-    assert np.any(tr.status == 2)  # SATURATED was reported
+    assert np.any(tr.status == Status.SATURATED)
+
+
+def test_halts_at_the_proximity_switch():
+    tr = _run([0.0], [True], duration=6.0, sw=replace(SW, halt_on_proximity=True))
+    assert np.any(tr.phase == Phase.REACHED)
+    after = tr.phase[:, 0] == Phase.REACHED
+    assert np.all(tr.status[after, 0] == Status.HALTED) and np.all(tr.v_c[after] == 0)
+
+
+def test_fixed_camera_estimate_reaches_a_still_fruit():
+    B = 1
+    sphere = FruitGeometry(0.075, 0.075)
+    scene = CitrusScene(FRUIT[None], FRUIT[None], PendulumSway(0.0), sphere)
+    tr, _ = run_citrus(scene, MEHTA_CIH, GainTable.stack([MEHTA_SIMULATION], [True]), SwitchingConfig(),
+                       CitrusTiming(dt=1e-3, duration_s=3.0), np.random.default_rng(0),
+                       camera_pose0=SE3(np.repeat(R0[None], B, 0), np.repeat(T0[None], B, 0)),
+                       fixed_camera=(MEHTA_FIXED, SE3.identity()), limits=FAST)
+    assert np.any(tr.phase == Phase.REACHED)
+    assert np.all(np.isfinite(tr.v_c))

@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
 
+from harvest_servo.analysis.image_jacobian import J_v_double_prime, J_v_prime
+from harvest_servo.cameras.pinhole import MEHTA_CIH
 from harvest_servo.control.gains import MEHTA_EXPERIMENT, MEHTA_SIMULATION, GainTable, RobustGains, preset
 from harvest_servo.control.robust_rotation import RobustRotationController, rotation_law
 from harvest_servo.control.robust_translation import RobustTranslationController, translation_law
 from harvest_servo.errors import ConfigurationError, HarvestServoError, InvalidGainError
-from harvest_servo.cameras.pinhole import MEHTA_CIH
-from harvest_servo.analysis.image_jacobian import J_v_double_prime, J_v_prime
 
 cam = MEHTA_CIH
 g = MEHTA_SIMULATION
@@ -49,10 +49,10 @@ def test_translation_law_gives_closed_loops_21_24():
     p = np.array([190.0, 80.0])
     z_true, xi = 0.8, 1.15
     z_hat = xi * z_true
-    cmd = translation_law(p, z_hat, cam.fx, cam.fy, cam.u0, cam.v0, 0.15, g)
+    cmd = translation_law(p, z_hat, cam, 0.15, g)
     e1, e2 = cmd.e_v1, cmd.e_v2
     v_xy, vcz = cmd.v_c[:2], cmd.v_c[2]
-    p_dot = -(J_v_prime(cam.fx, cam.fy) @ v_xy) / z_true - J_v_double_prime(p, cam.u0, cam.v0) * vcz / z_true
+    p_dot = -(J_v_prime(cam) @ v_xy) / z_true - J_v_double_prime(p, cam) * vcz / z_true
     ax = g.alpha * xi
     n1 = np.linalg.norm(e1)
     expected24 = -ax * g.k_p * e1 - ax * e1 * g.gamma_p**2 / (n1 * g.gamma_p + g.eps_p)
@@ -67,19 +67,19 @@ def test_translation_law_gives_closed_loops_21_24():
 
 def test_nonrobust_equals_zero_gammas():
     p = np.array([100.0, 150.0])
-    a = translation_law(p, 0.7, cam.fx, cam.fy, cam.u0, cam.v0, 0.15, g, robust=False).v_c
-    b = translation_law(p, 0.7, cam.fx, cam.fy, cam.u0, cam.v0, 0.15, g.with_gammas(0.0, 0.0, 0.0)).v_c
+    a = translation_law(p, 0.7, cam, 0.15, g, robust=False).v_c
+    b = translation_law(p, 0.7, cam, 0.15, g.with_gammas(0.0, 0.0, 0.0)).v_c
     np.testing.assert_allclose(a, b)
     table = GainTable.stack([g, g], [True, False])
-    c = translation_law(np.stack([p, p]), np.array([0.7, 0.7]), cam.fx, cam.fy, cam.u0, cam.v0, 0.15, table).v_c
+    c = translation_law(np.stack([p, p]), np.array([0.7, 0.7]), cam, 0.15, table).v_c
     np.testing.assert_allclose(c[1], a)
-    full = translation_law(p, 0.7, cam.fx, cam.fy, cam.u0, cam.v0, 0.15, g).v_c
+    full = translation_law(p, 0.7, cam, 0.15, g).v_c
     np.testing.assert_allclose(c[0], full)
     assert not np.allclose(full, a)
 
 
 def test_translation_controller_wrapper_centred_fruit_only_moves_along_axis():
-    c = RobustTranslationController(g, cam.fx, cam.fy, cam.u0, cam.v0, 0.15)
+    c = RobustTranslationController(g, cam, 0.15)
     cmd = c.step(cam.principal_point, 1.0)
     np.testing.assert_allclose(cmd.v_c[:2], 0.0)
     assert cmd.v_c[2] > 0  # towards the fruit

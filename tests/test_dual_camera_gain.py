@@ -6,7 +6,6 @@ import math
 import numpy as np
 import pytest
 
-from harvest_servo.errors import InvalidParameterError
 from harvest_servo.analysis.dual_camera_gain import (
     analyze_dual_camera_gain,
     loop_matrix,
@@ -22,6 +21,7 @@ from harvest_servo.analysis.harvest_time import (
     harvest_time_s,
     iterations_from_time,
 )
+from harvest_servo.errors import InvalidParameterError
 
 
 def _brute_upper(M, s_max=2.0, n=200001):

@@ -12,6 +12,9 @@ from harvest_servo.control.dual_camera_ibvs import (
     eth_pixel_to_base,
 )
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
+from harvest_servo.errors import InvalidGainError, InvalidMeasurementError, InvalidParameterError
+from harvest_servo.experiments.wang.event import FailureCause, run_event
+from harvest_servo.experiments.wang.reproduction import STUDY_TARGET_B, WangSetup, classify_damping, clean_scene
 from harvest_servo.perception.target_selection import (
     EthDetection,
     ReachableImageRegion,
@@ -19,9 +22,6 @@ from harvest_servo.perception.target_selection import (
     VehicleDirection,
     select_target,
 )
-from harvest_servo.errors import InvalidGainError, InvalidMeasurementError, InvalidParameterError
-from harvest_servo.experiments.wang.reproduction import STUDY_TARGET_B, WangSetup, classify_damping, clean_scene
-from harvest_servo.experiments.wang.event import FailureCause, run_event
 from harvest_servo.robots.scara import ScaraGeometry
 from harvest_servo.worlds.tomato_world import (
     ETH_CAMERA,

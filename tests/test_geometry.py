@@ -3,9 +3,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harvest_servo.errors import HarvestServoError, InvalidParameterError
-from harvest_servo.cameras.pinhole import MEHTA_CIH, PinholeCamera, add_pixel_noise
 from harvest_servo.analysis.fruit_estimate import base_to_cih, fixed_camera_estimate, fixed_to_cih
+from harvest_servo.cameras.pinhole import MEHTA_CIH, PinholeCamera, add_pixel_noise
+from harvest_servo.errors import HarvestServoError, InvalidParameterError
 from harvest_servo.geometry.se3 import SE3, integrate_body_twist
 from harvest_servo.geometry.so3 import exp_so3, is_rotation, log_so3, project_to_so3, rotation_between, skew
 
@@ -101,7 +101,7 @@ def test_rotation_between():
 
 
 def test_camera_from_matrix_and_fov():
-    cam = PinholeCamera.from_matrix(MEHTA_CIH.A, 320, 240)
+    cam = PinholeCamera.from_matrix(MEHTA_CIH.K, 320, 240)
     assert cam == MEHTA_CIH
     hx, hy = cam.half_fov
     assert np.isclose(np.tan(hx) * cam.fx, min(cam.u0, cam.width - cam.u0))

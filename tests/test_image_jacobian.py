@@ -4,13 +4,12 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harvest_servo.cameras.pinhole import MEHTA_CIH
 from harvest_servo.analysis.image_jacobian import J_v, J_v_double_prime, J_v_prime, J_w, interaction_matrix
 from harvest_servo.analysis.rotation_error import L_w, det_L_w, rotation_error
+from harvest_servo.cameras.pinhole import MEHTA_CIH
 from harvest_servo.geometry.se3 import integrate_body_twist
 
 cam = MEHTA_CIH
-K = (cam.fx, cam.fy, cam.u0, cam.v0)
 
 
 def _image_after(X, v, w, h):
@@ -30,23 +29,23 @@ def test_interaction_matrix_finite_difference():
         pp, _ = _image_after(X, v, w, h)
         pm, _ = _image_after(X, v, w, -h)
         fd = (pp - pm) / (2 * h)
-        L = interaction_matrix(p0, z0, *K)
+        L = interaction_matrix(p0, z0, cam)
         np.testing.assert_allclose(fd, L @ np.concatenate([v, w]), rtol=1e-5, atol=1e-4)
         # (14): p_dot = -(1/z) J_v v - J_w w
-        np.testing.assert_allclose(fd, -J_v(p0, *K) @ v / z0 - J_w(p0, *K) @ w, rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(fd, -J_v(p0, cam) @ v / z0 - J_w(p0, cam) @ w, rtol=1e-5, atol=1e-4)
 
 
 def test_split_jacobian_16():
     p = np.array([200.0, 50.0])
-    Jv = J_v(p, *K)
-    np.testing.assert_allclose(Jv[:, :2], J_v_prime(cam.fx, cam.fy))
-    np.testing.assert_allclose(Jv[:, 2], J_v_double_prime(p, cam.u0, cam.v0))
+    Jv = J_v(p, cam)
+    np.testing.assert_allclose(Jv[:, :2], J_v_prime(cam))
+    np.testing.assert_allclose(Jv[:, 2], J_v_double_prime(p, cam))
 
 
 def test_jacobians_batched():
     P = np.array([[10.0, 20.0], [300.0, 200.0]])
-    np.testing.assert_allclose(J_v(P, *K)[1], J_v(P[1], *K))
-    np.testing.assert_allclose(J_w(P, *K)[0], J_w(P[0], *K))
+    np.testing.assert_allclose(J_v(P, cam)[1], J_v(P[1], cam))
+    np.testing.assert_allclose(J_w(P, cam)[0], J_w(P[0], cam))
 
 
 theta = st.floats(0.0, np.pi - 1e-3)

@@ -11,7 +11,6 @@ import pathlib
 from typing import Any
 
 import pytest
-
 from harvest_servo.experiments.registry import get_experiment
 
 SNAP = pathlib.Path(__file__).parent / "snapshots"

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import InvalidMeasurementError, require_positive, require_range
 
 
@@ -66,15 +67,16 @@ def image_axes(area_px: np.ndarray | float, eccentricity: float, *, validate: bo
     return d_ix, d_iy
 
 
-def depth_from_area(area_px: np.ndarray | float, fx: float, fy: float, fruit: FruitGeometry, *,
+def depth_from_area(area_px: np.ndarray | float, cam: PinholeCamera, fruit: FruitGeometry, *,
                     validate: bool = True) -> np.ndarray:
-    """(5)-(6): estimated depth (m) of a fruit of geometry ``fruit`` whose image area is ``area_px``."""
+    """(5)-(6): estimated depth (m) of a fruit of geometry ``fruit`` whose image area is ``area_px`` in ``cam``."""
+    fx, fy = cam.fx, cam.fy
     d_ix, d_iy = image_axes(area_px, fruit.e, validate=validate)
     with np.errstate(invalid="ignore", divide="ignore"):
         return (fx * fruit.d_ox * d_iy + fy * fruit.d_oy * d_ix) / (2.0 * d_ix * d_iy)
 
 
-def area_for_depth(z: np.ndarray | float, fx: float, fy: float, fruit: FruitGeometry, *,
+def area_for_depth(z: np.ndarray | float, cam: PinholeCamera, fruit: FruitGeometry, *,
                    validate: bool = True) -> np.ndarray:
     """Exact inverse of :func:`depth_from_area`: the image area (px^2) the estimator maps to depth ``z`` (m).
 
@@ -85,11 +87,12 @@ def area_for_depth(z: np.ndarray | float, fx: float, fy: float, fruit: FruitGeom
     if validate and (not np.all(np.isfinite(z)) or np.any(z <= 0)):
         raise InvalidMeasurementError("z must be finite and > 0 m; valid range (0, inf)")
     s = np.sqrt(1.0 - fruit.e**2)
+    fx, fy = cam.fx, cam.fy
     K = np.sqrt(np.pi) / 4.0 * (fx * fruit.d_ox * np.sqrt(s) + fy * fruit.d_oy / np.sqrt(s))
     return (K / z) ** 2
 
 
-def projected_area(z: np.ndarray | float, fx: float, fy: float, fruit: FruitGeometry) -> np.ndarray:
+def projected_area(z: np.ndarray | float, cam: PinholeCamera, fruit: FruitGeometry) -> np.ndarray:
     """Physical image area (px^2) of the fruit's silhouette at depth ``z`` (m), for a fruit facing the camera
     with its major axis along image x: an ellipse with axes ``fx d_ox / z`` and ``fy d_oy / z``.
 
@@ -97,7 +100,7 @@ def projected_area(z: np.ndarray | float, fx: float, fy: float, fruit: FruitGeom
     z = np.asarray(z, float)
     with np.errstate(divide="ignore", invalid="ignore"):
         zz = np.where(z > 0, z, np.nan)
-        return np.pi * fx * fy * fruit.d_ox * fruit.d_oy / (4.0 * zz * zz)
+        return np.pi * cam.fx * cam.fy * fruit.d_ox * fruit.d_oy / (4.0 * zz * zz)
 
 
 def _check_area_ecc(a: np.ndarray, ecc: float) -> None:

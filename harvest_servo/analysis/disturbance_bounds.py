@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import require_positive, require_range
 
 
@@ -27,7 +28,7 @@ class GammaBounds(NamedTuple):
     gamma_d: float  # m/s
 
 
-def bounding_gammas(v_max: float, fx: float, fy: float, z_min: float, image_radius_px: float, r_min: float,
+def bounding_gammas(v_max: float, cam: PinholeCamera, z_min: float, image_radius_px: float, r_min: float,
                     alpha: float, xi_max: float = 1.0, theta_max: float = math.pi / 2, margin: float = 1.0
                     ) -> GammaBounds:
     """Disturbance bounds for a fruit speed ``v_max`` (m/s) along an approach reaching depth ``z_min`` (m).
@@ -40,7 +41,7 @@ def bounding_gammas(v_max: float, fx: float, fy: float, z_min: float, image_radi
     require_range("theta_max", theta_max, 0.0, math.pi, lo_open=True, hi_open=True)
     require_range("margin", margin, 1.0)
     # sigma_max of [[fx, 0, -du], [0, fy, -dv]] over ||(du, dv)|| <= R: J J^T = diag(fx^2, fy^2) + d d^T
-    f = max(fx, fy)
+    f = max(cam.fx, cam.fy)
     JJt = np.array([[f * f + image_radius_px**2, 0.0], [0.0, f * f]])
     sigma = math.sqrt(float(np.max(np.linalg.eigvalsh(JJt))))
     gamma_p = sigma * v_max / z_min

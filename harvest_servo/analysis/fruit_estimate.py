@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import require_positive
-from harvest_servo.cameras.pinhole import PinholeCamera, backproject
 
 
 def fixed_to_cih(m_hat_f: np.ndarray, R_ef: np.ndarray, t_ef: np.ndarray, R_r: np.ndarray, t_r: np.ndarray
@@ -39,10 +39,10 @@ def chi_u(gamma_x: float, gamma_y: float, gamma_z: float) -> np.ndarray:
 def fixed_camera_estimate(m_f_true: np.ndarray, cam_f: PinholeCamera, gamma_x: float = 1.0, gamma_y: float = 1.0,
                           gamma_z: float = 1.0) -> np.ndarray:
     """(B.1)-(B.3): the fixed camera's estimate ``A_f^{-1} chi_u A_f m_f_true`` (m, in F_f)."""
-    A_f = cam_f.A
+    A_f = cam_f.K
     return np.linalg.solve(A_f, chi_u(gamma_x, gamma_y, gamma_z) @ (A_f @ np.asarray(m_f_true, float)))
 
 
 def estimate_from_pixels(p_f: np.ndarray, z_hat_f: np.ndarray | float, cam_f: PinholeCamera) -> np.ndarray:
     """Inverse of (4) with the size-based depth of (5): ``m_hat_f = z_hat_f A_f^{-1} [p_f; 1]`` (m)."""
-    return backproject(p_f, z_hat_f, cam_f.fx, cam_f.fy, cam_f.u0, cam_f.v0)
+    return cam_f.backproject(p_f, z_hat_f)

@@ -9,40 +9,45 @@ from __future__ import annotations
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 
-def J_v(p: np.ndarray, fx: float, fy: float, u0: float, v0: float) -> np.ndarray:
-    """(14): linear-velocity Jacobian (``(..., 2, 3)``, px) such that the linear part of ``p_dot`` is ``-J_v v/z``."""
+
+def J_v(p: np.ndarray, cam: PinholeCamera) -> np.ndarray:
+    """(14): linear-velocity Jacobian (``(..., 2, 3)``, px) such that the linear part of ``p_dot`` is ``-J_v v/z``.
+
+    ``p`` are undistorted pixels (the seed's model has no lens distortion)."""
     p = np.asarray(p, float)
-    du = p[..., 0] - u0
-    dv = p[..., 1] - v0
+    fx, fy = cam.fx, cam.fy
+    du = p[..., 0] - cam.u0
+    dv = p[..., 1] - cam.v0
     z = np.zeros_like(du)
     return np.stack([np.stack([np.full_like(du, fx), z, -du], -1), np.stack([z, np.full_like(dv, fy), -dv], -1)], -2)
 
 
-def J_v_prime(fx: float, fy: float) -> np.ndarray:
+def J_v_prime(cam: PinholeCamera) -> np.ndarray:
     """(16): ``J'_v = diag(fx, fy)`` (px)."""
-    return np.diag([fx, fy])
+    return np.diag([cam.fx, cam.fy])
 
 
-def J_v_double_prime(p: np.ndarray, u0: float, v0: float) -> np.ndarray:
+def J_v_double_prime(p: np.ndarray, cam: PinholeCamera) -> np.ndarray:
     """(16): ``J''_v = -[u - u0, v - v0]`` (px), shape ``(..., 2)``."""
     p = np.asarray(p, float)
-    return -(p - np.array([u0, v0]))
+    return -(p - cam.principal_point)
 
 
-def J_w(p: np.ndarray, fx: float, fy: float, u0: float, v0: float) -> np.ndarray:
+def J_w(p: np.ndarray, cam: PinholeCamera) -> np.ndarray:
     """(14): angular-velocity Jacobian (``(..., 2, 3)``, px/rad) such that the angular part is ``-J_w w``."""
     p = np.asarray(p, float)
-    x = (p[..., 0] - u0) / fx
-    y = (p[..., 1] - v0) / fy
+    fx, fy = cam.fx, cam.fy
+    x = (p[..., 0] - cam.u0) / fx
+    y = (p[..., 1] - cam.v0) / fy
     r1 = np.stack([fx * x * y, -fx * (1 + x * x), fx * y], -1)
     r2 = np.stack([fy * (1 + y * y), -fy * x * y, -fy * x], -1)
     return -np.stack([r1, r2], -2)
 
 
-def interaction_matrix(p: np.ndarray, z: np.ndarray | float, fx: float, fy: float, u0: float, v0: float
-                       ) -> np.ndarray:
+def interaction_matrix(p: np.ndarray, z: np.ndarray | float, cam: PinholeCamera) -> np.ndarray:
     """``L`` (``(..., 2, 6)``) with ``p_dot = L [v_c; w_c]`` for a static point: ``[-J_v/z, -J_w]``."""
     z = np.asarray(z, float)[..., None, None]
-    return np.concatenate([-J_v(p, fx, fy, u0, v0) / z, -J_w(p, fx, fy, u0, v0)], -1)
+    return np.concatenate([-J_v(p, cam) / z, -J_w(p, cam)], -1)
 

@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.analysis.fruit_estimate import chi_u
+from harvest_servo.cameras.pinhole import PinholeCamera
 
 
 def worst_case_end_of_rotation(r_hat: float, e_w_inf: float) -> np.ndarray:
@@ -32,7 +32,7 @@ def true_position_after_rotation(m_hat_inf: np.ndarray, R_r: np.ndarray, t_r: np
                                  t_ef: np.ndarray, cam_f: PinholeCamera, gamma_x: float, gamma_y: float,
                                  gamma_z: float) -> np.ndarray:
     """(B.8): true fruit position in the CIH frame (m) when the estimate sits at ``m_hat_inf``."""
-    A_f = cam_f.A
+    A_f = cam_f.K
     chi_inv = np.linalg.inv(chi_u(gamma_x, gamma_y, gamma_z))
     inner = R_ef @ np.linalg.solve(A_f, chi_inv @ (A_f @ (R_ef.T @ (R_r @ m_hat_inf - t_ef + t_r))))
     return R_r.T @ (inner + t_ef - t_r)
@@ -40,7 +40,7 @@ def true_position_after_rotation(m_hat_inf: np.ndarray, R_r: np.ndarray, t_r: np
 
 def image_of(m_true: np.ndarray, cam: PinholeCamera) -> np.ndarray:
     """(B.9): ``p_true = A m_true / z_true`` (px)."""
-    q = cam.A @ np.asarray(m_true, float)
+    q = cam.K @ np.asarray(m_true, float)
     return q[:2] / q[2]
 
 
@@ -50,4 +50,4 @@ def true_position_after_translation(cam: PinholeCamera, z_d: float, e_v1_inf: fl
     p = cam.principal_point + e_v1_inf / math.sqrt(2.0)
     scale = (z_d + e_v2_inf) / (alpha * gamma_z)
     G_inv = np.diag([1.0 / gamma_x, 1.0 / gamma_y, 1.0])
-    return scale * np.linalg.solve(cam.A, G_inv @ np.array([p[0], p[1], 1.0]))
+    return scale * np.linalg.solve(cam.K, G_inv @ np.array([p[0], p[1], 1.0]))

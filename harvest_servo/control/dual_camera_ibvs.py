@@ -30,6 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import (
     InvalidGainError,
     InvalidMeasurementError,
@@ -37,7 +38,6 @@ from harvest_servo.errors import (
     require_positive,
     require_range,
 )
-from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.geometry.se3 import SE3
 
 
@@ -83,9 +83,8 @@ class DualCameraIbvsConfig:
 def eth_pixel_to_base(m_px: tuple[float, float], depth_m: float, cam: PinholeCamera, eth_pose: SE3
                       ) -> np.ndarray:
     """(1)-(2): ``p^B = ^B R_F M_F^{-1}(z) m^F + ^B t_F`` (m)."""
-    z = float(depth_m)
-    p = np.array([(m_px[0] - cam.u0) * z / cam.fx, (m_px[1] - cam.v0) * z / cam.fy, z])
-    return eth_pose.R @ p + eth_pose.t
+    p = np.array(cam.backproject_point(float(m_px[0]), float(m_px[1]), float(depth_m)))
+    return eth_pose.apply(p)
 
 
 class DualCameraIbvs:
@@ -113,9 +112,7 @@ class DualCameraIbvs:
 
     # (1)-(3)
     def _to_base(self, mu: float, mv: float) -> np.ndarray:
-        cam, z = self.cam, self._z
-        px = (mu - cam.u0) * z / cam.fx
-        py = (mv - cam.v0) * z / cam.fy
+        px, py, z = self.cam.backproject_point(mu, mv, self._z)
         R, t = self._R, self._t
         return np.array([R[0] * px + R[1] * py + R[2] * z + t[0],
                          R[3] * px + R[4] * py + R[5] * z + t[1] - self.config.standoff_m,

@@ -84,6 +84,11 @@ class RobustGains:
         """Same gains with other disturbance bounds (rad/s, px/s, m/s)."""
         return replace(self, gamma_w=gamma_w, gamma_p=gamma_p, gamma_d=gamma_d)
 
+    def non_robust(self) -> RobustGains:
+        """The non-robust baseline: the same laws with ``gamma_w = gamma_p = gamma_d = 0``, which removes exactly
+        the robust feedback terms of (12), (20) and (23). The one way "non-robust" is expressed."""
+        return self.with_gammas(0.0, 0.0, 0.0)
+
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 

@@ -4,7 +4,8 @@
 
 with ``e_w`` the angle-axis pointing error (9) (see :mod:`harvest_servo.analysis.rotation_error` for the sign
 convention: ``e_w_dot = L_w w_c + d_w``). ``w_c`` is the camera-in-hand angular velocity in its own frame
-(rad/s). The non-robust baseline drops the second (robust) term.
+(rad/s). The non-robust baseline is the same law with ``gamma_w = 0`` (``RobustGains.non_robust()``), which
+removes exactly the second (robust) term.
 """
 
 from __future__ import annotations
@@ -13,12 +14,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.control.gains import RobustGains
 from harvest_servo.analysis.rotation_error import rotation_error
+from harvest_servo.control.gains import RobustGains
 
 
 def rotation_law(e_w: np.ndarray, k_w: float | np.ndarray, gamma_w: float | np.ndarray,
-                 eps_w: float | np.ndarray, robust: bool = True) -> np.ndarray:
+                 eps_w: float | np.ndarray) -> np.ndarray:
     """(12), vectorised over leading dimensions of ``e_w`` (``(..., 3)``, rad) -> ``w_c`` (rad/s).
 
     Gains may be scalars or arrays matching the leading dimensions (one gain per trial)."""
@@ -26,11 +27,9 @@ def rotation_law(e_w: np.ndarray, k_w: float | np.ndarray, gamma_w: float | np.n
     # per-trial gain arrays (B,) broadcast against (B, 3)
     k = np.asarray(k_w, float)[..., None]
     w = -k * e_w
-    if robust:
-        gw = np.asarray(gamma_w, float)[..., None]
-        n = np.sqrt(np.sum(e_w * e_w, axis=-1, keepdims=True))
-        w = w - e_w * (gw * gw) / (n * gw + np.asarray(eps_w, float)[..., None])
-    return w
+    gw = np.asarray(gamma_w, float)[..., None]
+    n = np.sqrt(np.sum(e_w * e_w, axis=-1, keepdims=True))
+    return w - e_w * (gw * gw) / (n * gw + np.asarray(eps_w, float)[..., None])
 
 
 class RotationCommand(NamedTuple):
@@ -42,13 +41,12 @@ class RotationCommand(NamedTuple):
 class RobustRotationController:
     """Stateless wrapper of (12) for one camera: ``step(m_hat_cih) -> RotationCommand``."""
 
-    def __init__(self, gains: RobustGains, robust: bool = True) -> None:
+    def __init__(self, gains: RobustGains) -> None:
         self.gains = gains
-        self.robust = robust
 
     def step(self, m_hat_cih: np.ndarray) -> RotationCommand:
         """``m_hat_cih``: the fixed camera's fruit estimate expressed in the CIH frame (m)."""
         err = rotation_error(m_hat_cih)
         g = self.gains
-        return RotationCommand(rotation_law(err.e_w, g.k_w, g.gamma_w, g.eps_w, self.robust), err.e_w,
+        return RotationCommand(rotation_law(err.e_w, g.k_w, g.gamma_w, g.eps_w), err.e_w,
                                float(err.theta))

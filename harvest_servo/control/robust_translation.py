@@ -9,7 +9,8 @@ Image law (23):  ``v'_c = J'_v^{-1} (alpha z_hat k_p e_v1 - J''_v v_cz
 
 Sign convention: ``v_c = [v'_c, v_cz]`` is the camera-in-hand linear velocity in its own frame; ``v_cz > 0``
 moves towards a fruit in front of the camera (``z_dot = -v_cz``, (19)); with (14)'s ``p_dot = -(1/z) J_v v_c``
-the closed loops are (21) and (24). The non-robust baseline drops both ``gamma`` terms.
+the closed loops are (21) and (24). The non-robust baseline is the same law with ``gamma_p = gamma_d = 0``
+(``RobustGains.non_robust()``), which removes exactly both robust terms.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.control.gains import RobustGains
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.control.gains import GainTable, RobustGains
 
 
 class TranslationCommand(NamedTuple):
@@ -27,25 +29,24 @@ class TranslationCommand(NamedTuple):
     e_v2: np.ndarray  # (...,) m
 
 
-def translation_law(p: np.ndarray, z_hat: np.ndarray, fx: float, fy: float, u0: float, v0: float, z_d: float,
-                    g: RobustGains, robust: bool = True) -> TranslationCommand:
+def translation_law(p: np.ndarray, z_hat: np.ndarray, cam: PinholeCamera, z_d: float, g: RobustGains | GainTable
+                    ) -> TranslationCommand:
     """(17), (18), (20), (23) vectorised over the leading dimensions of ``p`` (``(..., 2)`` px) and ``z_hat``
     (``(...)``, m)."""
     p = np.asarray(p, float)
     z_hat = np.asarray(z_hat, float)
-    e1 = p - np.array([u0, v0])
+    e1 = p - cam.principal_point
     n1sq = np.sum(e1 * e1, axis=-1)
     az = g.alpha * z_hat
     e2 = az - z_d
     vcz = g.k_z * e2 - g.w * n1sq
     lat = (az * g.k_p)[..., None] * e1
-    if robust:
-        vcz = vcz + e2 * (g.gamma_d * g.gamma_d) / (np.abs(e2) * g.gamma_d + g.eps_z)
-        n1 = np.sqrt(n1sq)
-        lat = lat + (az * (g.gamma_p * g.gamma_p) / (n1 * g.gamma_p + g.eps_p))[..., None] * e1
+    vcz = vcz + e2 * (g.gamma_d * g.gamma_d) / (np.abs(e2) * g.gamma_d + g.eps_z)
+    n1 = np.sqrt(n1sq)
+    lat = lat + (az * (g.gamma_p * g.gamma_p) / (n1 * g.gamma_p + g.eps_p))[..., None] * e1
     # -J''_v v_cz = +(p - p_d) v_cz
     lat = lat + e1 * vcz[..., None]
-    v_xy = lat / np.array([fx, fy])
+    v_xy = lat / cam.focal
     v_c = np.concatenate([v_xy, vcz[..., None]], axis=-1)
     return TranslationCommand(v_c, e1, e2)
 
@@ -53,12 +54,9 @@ def translation_law(p: np.ndarray, z_hat: np.ndarray, fx: float, fy: float, u0: 
 class RobustTranslationController:
     """Stateless wrapper of (20) + (23): ``step(p_px, z_hat_m) -> TranslationCommand``."""
 
-    def __init__(self, gains: RobustGains, fx: float, fy: float, u0: float, v0: float, z_d: float,
-                 robust: bool = True) -> None:
+    def __init__(self, gains: RobustGains, cam: PinholeCamera, z_d: float) -> None:
         self.gains = gains
-        self.fx, self.fy, self.u0, self.v0, self.z_d = fx, fy, u0, v0, z_d
-        self.robust = robust
+        self.cam, self.z_d = cam, z_d
 
     def step(self, p_px: np.ndarray, z_hat: float) -> TranslationCommand:
-        return translation_law(p_px, z_hat, self.fx, self.fy, self.u0, self.v0, self.z_d, self.gains,
-                               self.robust)
+        return translation_law(p_px, z_hat, self.cam, self.z_d, self.gains)

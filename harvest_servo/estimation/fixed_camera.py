@@ -14,9 +14,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area
 from harvest_servo.analysis.fruit_estimate import estimate_from_pixels
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.geometry.se3 import SE3
 
 
@@ -39,7 +39,7 @@ class FixedCameraEstimator:
         p = np.asarray(p_f_px, float)
         a = np.asarray(area_px2, float)
         with np.errstate(invalid="ignore", divide="ignore"):
-            z = depth_from_area(a, self.cam.fx, self.cam.fy, self.fruit, validate=False)
+            z = depth_from_area(a, self.cam, self.fruit, validate=False)
             valid = np.all(np.isfinite(p), axis=-1) & np.isfinite(z) & (z > 0) & self.cam.in_image(p)
         z = np.where(valid, z, np.nan)
         m_f = estimate_from_pixels(p, z, self.cam)

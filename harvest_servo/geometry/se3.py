@@ -84,10 +84,14 @@ class SE3:
 
     def inverse(self) -> SE3:
         Rt = np.swapaxes(self.R, -1, -2)
+        if np.ndim(self.R) == 2:
+            return SE3(Rt, -Rt @ self.t)
         return SE3(Rt, -np.einsum("...ij,...j->...i", Rt, self.t))
 
     def compose(self, other: SE3) -> SE3:
         """``self @ other``: pose of other's child in self's parent."""
+        if np.ndim(self.R) == 2 and np.ndim(other.t) == 1:
+            return SE3(self.R @ other.R, self.R @ other.t + self.t)
         return SE3(self.R @ other.R, np.einsum("...ij,...j->...i", self.R, other.t) + self.t)
 
     def __matmul__(self, other: SE3) -> SE3:

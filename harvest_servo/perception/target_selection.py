@@ -17,9 +17,9 @@ from enum import Enum
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.control.dual_camera_ibvs import eth_pixel_to_base
 from harvest_servo.errors import require_range
-from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.robots.scara import ScaraGeometry, is_reachable
 

@@ -10,7 +10,7 @@ from harvest_servo.experiments.mehta2016.claims import fmt, select
 def render(m: dict[str, Any]) -> str:
     runs = m["runs"]
     cfg = m["config"]
-    sup = cfg["supervisor"]
+    sup = cfg["switching"]
     b = m["bounds"]
     L: list[str] = []
     L.append("# Reproduction: Mehta, MacKunis, Burks 2016 — robust visual servo with fruit motion\n")

@@ -35,11 +35,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.perception.target_selection import EthDetection
-from harvest_servo.errors import InvalidParameterError, require_positive, require_range
 from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.errors import InvalidParameterError, require_positive, require_range
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import exp_so3, rot_z
+from harvest_servo.perception.target_selection import EthDetection
 from harvest_servo.robots.scara import MoveOutcome, ScaraRobot, forward_kinematics
 
 #: ETH depth camera (RealSense-D455-like at 640x480) and EIH webcam (~65 deg HFOV) intrinsics (px).

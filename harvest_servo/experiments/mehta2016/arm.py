@@ -15,14 +15,17 @@ from typing import Any
 
 import numpy as np
 
-from harvest_servo.control.gains import GainTable
 from harvest_servo.analysis.disturbance_bounds import bounding_gammas
+from harvest_servo.control.gains import GainTable
+from harvest_servo.experiments.mehta2016.cases import RunCase, run_metrics
+from harvest_servo.experiments.mehta2016.config import Mehta2016Config
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import exp_so3
 from harvest_servo.robots.panda import panda
+from harvest_servo.scenarios.citrus import CitrusTiming, run_citrus
+from harvest_servo.stages.records import JointCommand
 from harvest_servo.worlds.arm_world import ArmCameraWorld, ArmStepInfo, place_arm_for_camera
-from harvest_servo.worlds.citrus_loop import CitrusScene, LoopTiming, run_citrus_loop
-from harvest_servo.worlds.free_camera import FreeCameraWorld
+from harvest_servo.worlds.citrus_world import CitrusScene
 from harvest_servo.worlds.fruit_motion import PendulumSway
 
 ARM_FRUIT = np.array([0.60, 0.15, 0.50])
@@ -41,26 +44,30 @@ def arm_scene_start() -> tuple[np.ndarray, np.ndarray]:
     return np.stack([x_axis, y_axis, z_axis], 1), ARM_CAM_T0.copy()
 
 
-class BatchedArm:
-    """Adapts :class:`ArmCameraWorld` (one arm) to the loop's batched world interface (B = 1)."""
+class ArmCameraBody:
+    """The arm as the citrus world's camera body (B = 1): the held camera twist is resolved into joint rates
+    and integrated at every physics step; each step's :class:`ArmStepInfo` is kept."""
 
     def __init__(self, world: ArmCameraWorld) -> None:
         self.world = world
         self.infos: list[ArmStepInfo] = []
+        self._v = np.zeros(3)
+        self._w = np.zeros(3)
 
-    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+    def camera_pose(self) -> SE3:
         P = self.world.camera_pose()
-        return P.R[None], P.t[None]
+        return SE3(P.R[None], P.t[None])
 
-    def apply_camera_twist(self, v_c: np.ndarray, w_c: np.ndarray, dt: float) -> np.ndarray:
-        info = self.world.apply_camera_twist(v_c[0], w_c[0], dt)
-        self.infos.append(info)
-        return info.twist_achieved_c[None]
+    def apply(self, command: JointCommand) -> None:
+        xi = np.asarray(command.velocity, float).reshape(6)
+        self._v, self._w = xi[:3], xi[3:]
+
+    def step(self, dt: float) -> None:
+        self.infos.append(self.world.apply_camera_twist(self._v, self._w, dt))
 
 
-def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> dict[str, Any]:
+def arm_comparison(cfg: Mehta2016Config, rng: np.random.Generator, quick: bool = False) -> dict[str, Any]:
     """Robust (bounding gammas) and non-robust runs, free-flying vs Panda, 1 kHz camera."""
-    from harvest_servo.experiments.mehta2016.reproduction import RunCase, run_metrics  # mehta2016 imports this module
 
     R0, t0 = arm_scene_start()
     stem = 0.4
@@ -71,12 +78,12 @@ def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> d
     cam = cfg.cam
     image_radius = float(np.hypot(cam.width, cam.height) / 2)
     r_min = float(np.linalg.norm(ARM_FRUIT - t0) - motion.sweep())
-    gb = bounding_gammas(float(motion.max_speed()), cam.fx, cam.fy, cfg.z_d / cfg.gains.alpha, image_radius, r_min,
+    gb = bounding_gammas(float(motion.max_speed()), cam, cfg.z_d / cfg.gains.alpha, image_radius, r_min,
                          cfg.gains.alpha, 1.0, np.pi / 4)
     chain = panda()
     q0 = place_arm_for_camera(chain, CAM_IN_FLANGE, SE3(R0, t0))
     duration = 3.0 if quick else 6.0
-    timing = LoopTiming(dt=1e-3, controller_period=1e-3, camera_period=1e-3, duration_s=duration)
+    timing = CitrusTiming(dt=1e-3, controller_period=1e-3, camera_period=1e-3, duration_s=duration)
     out: dict[str, Any] = {"scene": {"fruit_m": ARM_FRUIT.tolist(), "camera_start_m": t0.tolist(),
                                      "stem_m": stem, "d_c_mm": round(float(motion.sweep()) * 1e3, 1),
                                      "q0_rad": q0.tolist(), "gammas": gb._asdict()}, "runs": []}
@@ -86,14 +93,10 @@ def arm_comparison(cfg: Any, rng: np.random.Generator, quick: bool = False) -> d
         gains = GainTable.stack([cfg.gains.with_gammas(*gb)], [controller == "robust"])
         seed = int(rng.integers(1 << 31))  # the same noise draws for both worlds
         for world_name in ("free", "arm"):
-            arm = None
-            if world_name == "free":
-                world: Any = FreeCameraWorld(R0[None], t0[None])
-            else:
-                arm = BatchedArm(ArmCameraWorld(chain, q0, CAM_IN_FLANGE, timing.dt))
-                world = arm
-            tr = run_citrus_loop(world, scene, cam, gains, cfg.supervisor, timing, np.random.default_rng(seed),
-                                 halt_at_proximity=False)
+            arm = None if world_name == "free" else ArmCameraBody(ArmCameraWorld(chain, q0, CAM_IN_FLANGE, timing.dt))
+            tr, _ = run_citrus(scene, cam, gains, cfg.switching, timing, np.random.default_rng(seed),
+                               camera_pose0=SE3(R0[None], t0[None]) if arm is None else None, body=arm,
+                               limits=cfg.limits)
             assert tr is not None
             traces[(controller, world_name)] = tr
             m = run_metrics(tr, 0, cfg, case)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from harvest_servo.experiments.contract import Claim, Verdict
+
 
 def select(runs: list[dict[str, Any]], **kw: Any) -> list[dict[str, Any]]:
     return [r for r in runs if all(r.get(k) == v for k, v in kw.items())]
@@ -19,17 +21,31 @@ def fmt(x: Any, nd: int = 2) -> str:
     return str(x)
 
 
-def evaluate_claims(m: dict[str, Any]) -> list[dict[str, Any]]:
+#: Where the seed makes each claim (keyed by the claim's text up to its first parenthesis or colon).
+PAPER_SOURCE = {
+    "rotation control brings the fruit into the CIH field of view": "Sect. 7, Figs. 3-4",
+    "robust translation regulates the fruit close to the image centre": "Sect. 7, Fig. 3",
+    "non-robust control oscillates, worse with larger fruit motion, and worse than robust": "Sect. 7, Figs. 4-6",
+    "d_c = 140 mm": "Sect. 7, Figs. 5-6",
+    "the robot approaches the fruit only after ||e_v1|| is small": "Sect. 7, Fig. 7",
+    "ultimate bound": "Sect. 5, (41)",
+    "pick-cycle time is below the bound t_e_w + t_e_v2": "Sect. 6, (51)",
+    "Remark 3": "Sect. 6, Remark 3",
+    "no high-frequency image feedback needed": "Sects. 1 and 8",
+}
+
+
+def evaluate_claims(m: dict[str, Any]) -> list[Claim]:
     """Each claim of the seed's Section 7 (and Remark 3, Sect. 6) against our runs, per gamma set."""
     runs = m["runs"]
     hz_max = max(r["camera_hz"] for r in runs)
     hz_min = min(r["camera_hz"] for r in runs)
     b = m["bounds"]
-    out: list[dict[str, Any]] = []
+    out: list[Claim] = []
 
     def add(claim: str, gset: str, ok: bool, evidence: str, reason: str = "") -> None:
-        out.append({"claim": claim, "gamma_set": gset, "verdict": "matched" if ok else "deviating",
-                    "evidence": evidence, "reason": "" if ok else reason})
+        out.append(Claim(claim, PAPER_SOURCE[claim.split(" (")[0].split(":")[0]], evidence,
+                         Verdict.MATCHED if ok else Verdict.DEVIATES, "" if ok else reason, f"{gset} gammas"))
 
     for g in ("paper", "bounding"):
         rob = sorted(select(runs, controller="robust", gamma_set=g, camera_hz=hz_max), key=lambda r: r["d_c_mm"])

@@ -19,75 +19,41 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from harvest_servo.control.gains import MEHTA_SIMULATION, GainTable, RobustGains
-from harvest_servo.control.records import Phase
-from harvest_servo.control.supervisor import SupervisorConfig
-from harvest_servo.experiments.mehta2016.arm import arm_comparison
-from harvest_servo.experiments.mehta2016.claims import evaluate_claims
 from harvest_servo.analysis import citrus_bounds as cb
 from harvest_servo.analysis import partial_detection as pd
-from harvest_servo.cameras.pinhole import MEHTA_CIH, MEHTA_FIXED, PinholeCamera
-from harvest_servo.analysis.depth_from_size import CITRUS, FruitGeometry
 from harvest_servo.analysis.disturbance_bounds import GammaBounds, bounding_gammas
 from harvest_servo.analysis.fruit_estimate import base_to_cih, fixed_camera_estimate
 from harvest_servo.analysis.rotation_error import rotation_error
-from harvest_servo.geometry.so3 import project_to_so3, rotation_between
-from harvest_servo.worlds.citrus_loop import CitrusScene, LoopTiming, Trace, run_citrus_loop
-from harvest_servo.worlds.free_camera import FreeCameraWorld
+from harvest_servo.control.gains import GainTable, RobustGains
+from harvest_servo.experiments.contract import ReproductionResult, jsonable
+from harvest_servo.experiments.mehta2016.arm import arm_comparison
+from harvest_servo.experiments.mehta2016.cases import RunCase, run_metrics
+from harvest_servo.experiments.mehta2016.claims import evaluate_claims
+from harvest_servo.experiments.mehta2016.config import (
+    SEED_CAM_T,
+    SEED_D_C_MM,
+    SEED_EE_T,
+    SEED_ESTIMATE,
+    SEED_FRUIT,
+    SEED_R,
+    SEED_STEMS_M,
+    Mehta2016Config,
+)
+from harvest_servo.geometry.se3 import SE3
+from harvest_servo.geometry.so3 import rotation_between
+from harvest_servo.scenarios.citrus import CitrusTiming, run_citrus
+from harvest_servo.worlds.citrus_recorder import Trace
+from harvest_servo.worlds.citrus_world import CitrusScene
 from harvest_servo.worlds.fruit_motion import PendulumSway
 
-# Seed (52), converted from mm to m at this edge.
-SEED_R = project_to_so3(np.array([[0.4698, -0.1955, 0.8608], [0.1710, 0.9769, 0.1285], [-0.8660, 0.0868, 0.4924]]))
-SEED_EE_T = np.array([20.0, 60.0, 500.0]) * 1e-3
-SEED_CAM_T = np.array([20.0, 60.0, 650.0]) * 1e-3
-SEED_FRUIT = np.array([500.0, 400.0, 2500.0]) * 1e-3
-SEED_ESTIMATE = np.array([510.0, 392.0, 2650.0]) * 1e-3
-SEED_STEMS_M = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
-SEED_D_C_MM = (35, 70, 105, 140, 175, 210)
-
-
-@dataclass(frozen=True)
-class Mehta2016Config:
-    """Everything the reproduction uses; the defaults are the seed's values or our stated choices."""
-
-    cam: PinholeCamera = MEHTA_CIH
-    cam_fixed: PinholeCamera = MEHTA_FIXED
-    gains: RobustGains = MEHTA_SIMULATION
-    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
-    fruit: FruitGeometry = CITRUS
-    stems_m: tuple[float, ...] = SEED_STEMS_M
-    camera_hz: tuple[float, ...] = (1000.0, 100.0, 30.0)
-    duration_s: float = 8.0
-    dt: float = 1.0 / 3000.0
-    steady_window_s: float = 2.0
-    pixel_noise_px: float = 1.0
-    depth_ball_m: float = 0.01  # r_b of B_b: allowable depth deviation for the cycle-time bound
-    gamma_margin: float = 1.0
-    seed: int = 0
-
-    @staticmethod
-    def quick() -> Mehta2016Config:
-        return Mehta2016Config(stems_m=(0.2, 0.4), camera_hz=(1000.0, 30.0), duration_s=6.0)
-
-    @property
-    def z_d(self) -> float:
-        return self.supervisor.z_d
-
-
-@dataclass(frozen=True)
-class RunCase:
-    controller: str  # "robust" | "nonrobust"
-    gamma_set: str  # "paper" | "bounding"
-    stem_m: float
-    camera_hz: float
-    gammas: GammaBounds
-
+__all__ = ["SEED_CAM_T", "SEED_D_C_MM", "SEED_EE_T", "SEED_ESTIMATE", "SEED_FRUIT", "SEED_R", "SEED_STEMS_M",
+           "Mehta2016Config", "RunCase", "run", "run_metrics"]
 
 def initial_errors(cfg: Mehta2016Config) -> tuple[float, float]:
     """Estimated initial errors used by the cycle-time bound (Remark 4): ``||e_w(0)||`` (rad) from the fixed
@@ -104,7 +70,7 @@ def gammas_for(cfg: Mehta2016Config, motion: PendulumSway) -> GammaBounds:
     r_min = float(np.linalg.norm(SEED_FRUIT - SEED_CAM_T)) - float(motion.sweep())
     cam = cfg.cam
     image_radius = math.hypot(max(cam.u0, cam.width - cam.u0), max(cam.v0, cam.height - cam.v0))
-    return bounding_gammas(v_max, cam.fx, cam.fy, cfg.z_d / cfg.gains.alpha, image_radius, r_min, cfg.gains.alpha,
+    return bounding_gammas(v_max, cam, cfg.z_d / cfg.gains.alpha, image_radius, r_min, cfg.gains.alpha,
                            1.0, max(th0, 1e-3), cfg.gamma_margin)
 
 
@@ -121,7 +87,7 @@ def bounds_summary(cfg: Mehta2016Config, gains: RobustGains) -> dict[str, float]
     e_v2_inf = cb.depth_ultimate_bound(g.k_z1, g.k_z2, g.eps_z, g.w, zeta, g.alpha)
     delta = cb.depth_delta(g.k_z1, g.k_z2, g.eps_z, g.w, zeta, g.alpha)
     th0, e20 = initial_errors(cfg)
-    r_f = cfg.supervisor.rotation_tolerance
+    r_f = cfg.switching.rotation_tolerance
     ct = cb.cycle_time_bound(th0, e20, r_f, cfg.depth_ball_m, g.k_w, g.eps_w, g.k_z1, g.k_z2, g.eps_z, g.w, zeta,
                              g.alpha)
     ct_r = cb.cycle_time_bound(th0, e20, r_f, cfg.depth_ball_m, g.k_w, g.eps_w, g.k_z1, g.k_z2, g.eps_z, g.w, zeta,
@@ -156,75 +122,12 @@ def simulate_cases(cfg: Mehta2016Config, cases: list[RunCase], camera_hz: float,
     gains = GainTable.stack([cfg.gains.with_gammas(*c.gammas) for c in cases],
                             [c.controller == "robust" for c in cases])
     scene = make_scene(cfg, np.array([c.stem_m for c in cases]))
-    world = FreeCameraWorld(np.repeat(SEED_R[None], B, 0), np.repeat(SEED_CAM_T[None], B, 0))
-    timing = LoopTiming.at_camera_rate(camera_hz, cfg.duration_s, cfg.dt)
-    trace = run_citrus_loop(world, scene, cfg.cam, gains, cfg.supervisor, timing, rng, progress=progress,
-                            halt_at_proximity=False)
+    pose0 = SE3(np.repeat(SEED_R[None], B, 0), np.repeat(SEED_CAM_T[None], B, 0))
+    timing = CitrusTiming.at_camera_rate(camera_hz, cfg.duration_s, cfg.dt)
+    trace, _ = run_citrus(scene, cfg.cam, gains, cfg.switching, timing, rng, camera_pose0=pose0, limits=cfg.limits,
+                          progress=progress)
     assert trace is not None
     return trace
-
-
-def run_metrics(trace: Trace, b: int, cfg: Mehta2016Config, case: RunCase, xi: float = 1.0) -> dict[str, Any]:
-    """Scalar metrics of trial ``b``. Image errors use the noise-free true image position of the fruit."""
-    t = trace.t
-    cam = cfg.cam
-    p = trace.p_true[:, b]
-    n = np.linalg.norm(p - cam.principal_point, axis=-1)
-    steady = t >= t[-1] - cfg.steady_window_s
-    z = trace.z_true[:, b]
-    lat = trace.lateral_true[:, b]
-    phase = trace.phase[:, b]
-    in_view = (z > 0) & cam.in_image(p)
-    prox = (z > 0) & (z <= cfg.z_d) & (lat <= cfg.fruit.radius)
-    translating = phase >= int(Phase.TRANSLATE)
-    e_v2 = trace.e_v2[:, b]
-    with np.errstate(invalid="ignore"):
-        in_ball = translating & (np.abs(e_v2) <= cfg.depth_ball_m)
-    v = trace.v_c[:, b]
-    dv = np.linalg.norm(np.diff(v, axis=0), axis=-1)
-    dp = np.linalg.norm(trace.d_p[:, b], axis=-1)
-    dz = cfg.gains.alpha * xi * np.abs(trace.v_fz[:, b])
-
-    def first(mask: np.ndarray) -> float | None:
-        return float(t[np.argmax(mask)]) if mask.any() else None
-
-    with np.errstate(invalid="ignore"):
-        max_dp = float(np.nanmax(np.where(translating, dp, np.nan))) if translating.any() else 0.0
-        max_dz = float(np.nanmax(np.where(translating, dz, np.nan))) if translating.any() else 0.0
-    motion = PendulumSway(case.stem_m)
-    # share of the approach (depth decrease during translation) made while the fruit was within 20 px of p_d
-    approach = np.clip(-np.diff(z), 0.0, None) * translating[1:]
-    centred = n[1:] <= 20.0
-    total = float(np.sum(approach))
-    return {
-        "controller": case.controller,
-        "gamma_set": case.gamma_set,
-        "camera_hz": case.camera_hz,
-        "stem_mm": case.stem_m * 1e3,
-        "d_c_mm": round(float(motion.sweep()) * 1e3, 1),
-        "gamma_omega": case.gammas.gamma_w,
-        "gamma_p_px_s": case.gammas.gamma_p,
-        "gamma_d_mm_s": case.gammas.gamma_d * 1e3,
-        "steady_rms_px": float(np.sqrt(np.mean(n[steady] ** 2))),
-        "steady_peak_px": float(np.max(n[steady])),
-        "steady_depth_rms_mm": float(np.sqrt(np.mean((z[steady] - cfg.z_d / cfg.gains.alpha) ** 2)) * 1e3),
-        "final_depth_error_mm": float((z[-1] - cfg.z_d) * 1e3),
-        "t_fov_s": first(in_view),
-        "t_switch_s": first(translating),
-        "t_depth_s": first(prox),
-        "t_cycle_s": first(in_ball),
-        "reached": bool(prox.any()),
-        "max_speed_m_s": float(np.max(np.linalg.norm(v, axis=-1))),
-        "steady_command_jump_m_s": float(np.mean(dv[steady[1:]])),
-        "max_dp_px_s": max_dp,
-        "max_dz_mm_s": max_dz * 1e3,
-        "gamma_p_holds": bool(max_dp <= case.gammas.gamma_p) if case.controller == "robust" else None,
-        "gamma_d_holds": bool(max_dz <= case.gammas.gamma_d) if case.controller == "robust" else None,
-        "lost_fraction": float(np.mean(trace.status[:, b] == 1)),
-        "approach_centred_fraction": float(np.sum(approach * centred) / total) if total > 0 else None,
-        "e_omega_at_switch_rad": (float(np.linalg.norm(trace.e_w[np.argmax(translating), b]))
-                                  if translating.any() else None),
-    }
 
 
 def build_cases(cfg: Mehta2016Config, camera_hz: float) -> list[RunCase]:
@@ -290,11 +193,9 @@ def appendix_b(cfg: Mehta2016Config, quick: bool = False) -> list[dict[str, Any]
     ]
 
 
-def run(quick: bool = False, seed: int = 0, with_arm: bool = True, progress: bool = True
-        ) -> tuple[dict[str, Any], dict[float, tuple[list[RunCase], Trace]], Mehta2016Config]:
-    """Run the whole reproduction (no I/O): the metrics dict, the traces per camera rate, the configuration."""
-    cfg = Mehta2016Config.quick() if quick else Mehta2016Config()
-    cfg = replace(cfg, seed=seed)
+def run(cfg: Mehta2016Config, progress: bool = False) -> ReproductionResult:
+    """Run the whole reproduction (no I/O): metrics, claims, and the traces per camera rate as artefacts."""
+    quick, seed, with_arm = cfg.quick, cfg.seed, cfg.with_arm
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     runs: list[dict[str, Any]] = []
@@ -318,11 +219,13 @@ def run(quick: bool = False, seed: int = 0, with_arm: bool = True, progress: boo
         "robustness": appendix_b(cfg, quick),
         "gain_design": gain_design_check(cfg, rng, quick),
     }
+    artifacts: dict[str, Any] = {"traces": traces}
     if with_arm:
         metrics["arm"] = arm_comparison(cfg, np.random.default_rng(seed + 1), quick=quick)
-    metrics["claims"] = evaluate_claims(metrics)
+        artifacts["arm_traces"] = metrics["arm"].pop("_traces")
+    claims = evaluate_claims(metrics)
     metrics["wall_time_s"] = time.perf_counter() - t0
-    return metrics, traces, cfg
+    return ReproductionResult("mehta2016", metrics, claims, cfg, artifacts)
 
 
 def gain_design_check(cfg: Mehta2016Config, rng: np.random.Generator, quick: bool) -> dict[str, Any]:
@@ -332,7 +235,7 @@ def gain_design_check(cfg: Mehta2016Config, rng: np.random.Generator, quick: boo
     e_v1_ball = 5.0  # px: once the image error is inside this ball, w ||e_v1||^2 <= w 25 px^2
     results = []
     for t_req in ((3.0,) if quick else (2.0, 3.0, 5.0)):
-        d = cb.design_gains_for_cycle_time(t_req, th0, e20, cfg.supervisor.rotation_tolerance, cfg.depth_ball_m,
+        d = cb.design_gains_for_cycle_time(t_req, th0, e20, cfg.switching.rotation_tolerance, cfg.depth_ball_m,
                                            g.eps_w, g.eps_z, g.w, e_v1_ball**2, g.alpha, rotation_share=0.3)
         gains = replace(g, k_w=d.k_w, k_z=d.k_z)
         stem = 0.4
@@ -344,7 +247,7 @@ def gain_design_check(cfg: Mehta2016Config, rng: np.random.Generator, quick: boo
         results.append({"requested_cycle_time_s": t_req, "k_omega": d.k_w, "k_z": d.k_z,
                         "bound_total_s": d.bound.total_s, "simulated_cycle_time_s": m["t_cycle_s"],
                         "within_request": m["t_cycle_s"] is not None and m["t_cycle_s"] <= t_req})
-    return {"r_f_rad": cfg.supervisor.rotation_tolerance, "r_b_mm": cfg.depth_ball_m * 1e3,
+    return {"r_f_rad": cfg.switching.rotation_tolerance, "r_b_mm": cfg.depth_ball_m * 1e3,
             "image_ball_px": e_v1_ball, "d_c_mm": round(float(PendulumSway(0.4).sweep()) * 1e3, 1),
             "cases": results}
 
@@ -354,22 +257,6 @@ def _config_dict(cfg: Mehta2016Config) -> dict[str, Any]:
     d["gains_si"] = cfg.gains.to_dict()
     return jsonable(d)
 
-
-def jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
 
 
 def demo_run(seed: int = 0, stem_m: float = 0.4, camera_hz: float = 1000.0, progress: bool = True

@@ -20,11 +20,11 @@ from enum import Enum
 
 import numpy as np
 
+from harvest_servo.analysis.harvest_time import PAPER_T0_S, PAPER_TK_S, SimulatedTimeModel, harvest_time_s
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvs, DualCameraIbvsConfig, IbvsStatus
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
-from harvest_servo.perception.target_selection import ReachableImageRegion, SelectionStatus, select_target
 from harvest_servo.errors import UnreachableTargetError
-from harvest_servo.analysis.harvest_time import PAPER_T0_S, PAPER_TK_S, SimulatedTimeModel, harvest_time_s
+from harvest_servo.perception.target_selection import ReachableImageRegion, SelectionStatus, select_target
 from harvest_servo.robots.scara import is_reachable
 from harvest_servo.worlds.tomato_world import HOME_POSITION, GraspOutcome, OccluderKind, TomatoWorld
 

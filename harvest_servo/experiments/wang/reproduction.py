@@ -25,10 +25,6 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
-from harvest_servo.control.error_compensation import CumulativeErrorCompensation
-from harvest_servo.errors import require_range
-from harvest_servo.experiments.wang.event import EventResult, EventStatus, FailureCause, run_event
 from harvest_servo.analysis.dual_camera_gain import (
     PAPER_OPTIMAL_INTERVAL,
     PAPER_Z_EIH_RANGE_M,
@@ -36,6 +32,11 @@ from harvest_servo.analysis.dual_camera_gain import (
     analyze_dual_camera_gain,
 )
 from harvest_servo.analysis.harvest_time import PAPER_T0_S, PAPER_TK_S, SimulatedTimeModel
+from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
+from harvest_servo.control.error_compensation import CumulativeErrorCompensation
+from harvest_servo.errors import require_range
+from harvest_servo.experiments.contract import Claim, ReproductionResult, Verdict
+from harvest_servo.experiments.wang.event import EventResult, EventStatus, FailureCause, run_event
 from harvest_servo.robots.scara import DislocationSources, ScaraGeometry, ScaraRobot, inverse_kinematics
 from harvest_servo.worlds.tomato_world import (
     HOME_POSITION,
@@ -224,8 +225,8 @@ def campaign(setup: WangSetup, n_events: int = 200, events_per_placement: int = 
     }
 
 
-def _verdict(ok: bool) -> str:
-    return "matched" if ok else "not matched"
+def _verdict(ok: bool) -> Verdict:
+    return Verdict.MATCHED if ok else Verdict.DEVIATES
 
 
 def comparison(metrics: dict[str, Any]) -> list[dict[str, Any]]:
@@ -234,7 +235,7 @@ def comparison(metrics: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     opt = ga["optimal"]
     rows.append({"quantity": "optimal gain interval (Fig. 4)", "paper": PAPER["optimal_gain_interval"],
-                 "ours": [round(opt[0], 4), round(opt[1], 4)],
+                 "ours": [round(float(opt[0]), 4), round(float(opt[1]), 4)],
                  "verdict": _verdict(abs(opt[0] - 0.1835) < 5e-4 and abs(opt[1] - 0.2507) < 5e-4),
                  "why": f"the seed gives no focal lengths; f_F = {ga['f_eth_px']:g} px, f_E = {ga['f_eih_px']:g} px "
                         "reproduce it (only the ratio f_E/f_F matters)"})
@@ -284,10 +285,23 @@ def comparison(metrics: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def run(quick: bool = False, seed: int = 0, setup: WangSetup | None = None,
-        progress: bool = True) -> dict[str, Any]:
-    """All experiments; returns the metrics dict (JSON-serialisable)."""
-    setup = setup or WangSetup()
+@dataclass(frozen=True)
+class WangConfig:
+    """The simulated robot, the campaign size switch and the seed."""
+
+    setup: WangSetup = field(default_factory=WangSetup)
+    quick: bool = False  # 40-event campaign instead of 1000
+    seed: int = 0
+
+
+def claims_of(rows: list[dict[str, Any]]) -> list[Claim]:
+    """The paper-vs-ours rows as claim records."""
+    return [Claim(r["quantity"], str(r["paper"]), str(r["ours"]), r["verdict"], r["why"]) for r in rows]
+
+
+def run(cfg: WangConfig, progress: bool = False) -> ReproductionResult:
+    """All experiments (no I/O): the metrics and the paper-vs-ours claims."""
+    setup, quick, seed = cfg.setup, cfg.quick, cfg.seed
     f_eth, f_eih = setup.rig.eth.fx, setup.rig.eih.fx
     ga = analyze_dual_camera_gain(f_eth, f_eih, PAPER_Z_ETH_RANGE_M, PAPER_Z_EIH_RANGE_M).to_dict()
     ga.update({"f_eth_px": f_eth, "f_eih_px": f_eih, "z_eth_range_m": list(PAPER_Z_ETH_RANGE_M),
@@ -318,5 +332,5 @@ def run(quick: bool = False, seed: int = 0, setup: WangSetup | None = None,
                        max_iterations=setup.max_iterations)
     metrics["campaign_coarse_servo_2p5deg"] = campaign(coarse, n_events=n_campaign // 2, seed=seed + 1,
                                                        progress=progress)
-    metrics["comparison"] = comparison(metrics)
-    return metrics
+    rows = comparison(metrics)
+    return ReproductionResult("wang", metrics, claims_of(rows), cfg)

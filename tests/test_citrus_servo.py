@@ -3,19 +3,25 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harvest_servo.control.gains import MEHTA_SIMULATION
-from harvest_servo.control.records import CihDetection, Phase, Status
-from harvest_servo.control.supervisor import Supervisor, SupervisorConfig
-from harvest_servo.errors import InvalidParameterError
-from harvest_servo.cameras.pinhole import MEHTA_CIH
 from harvest_servo.analysis.depth_from_size import CITRUS, area_for_depth
+from harvest_servo.cameras.pinhole import MEHTA_CIH
+from harvest_servo.control.gains import MEHTA_SIMULATION
+from harvest_servo.control.citrus_servo import CitrusServo
+from harvest_servo.control.rotate_then_translate import SwitchingConfig
+from harvest_servo.errors import InvalidParameterError
+from harvest_servo.safety.limits import TwistLimits
+from harvest_servo.stages.records import Detection, Phase, Status
 
 cam = MEHTA_CIH
-AREA_1M = float(area_for_depth(1.0, cam.fx, cam.fy, CITRUS))
+AREA_1M = float(area_for_depth(1.0, cam, CITRUS))
 
 
-def make(**kw):
-    return Supervisor(cam, MEHTA_SIMULATION, CITRUS, SupervisorConfig(**kw), dt=0.01)
+def make(v_max=0.5, w_max=1.0, **kw):
+    return CitrusServo(cam, MEHTA_SIMULATION, CITRUS, SwitchingConfig(**kw), TwistLimits(v_max, w_max), dt=0.01)
+
+
+def CihDetection(p, area, valid):  # noqa: N802 - a detection of the hand camera
+    return Detection(p, area, valid)
 
 
 def seen(p=(170.0, 120.0), area=AREA_1M):
@@ -23,7 +29,7 @@ def seen(p=(170.0, 120.0), area=AREA_1M):
 
 
 def test_rotate_then_translate():
-    s = make()
+    s = make(v_max=5.0, w_max=5.0)
     cmd = s.step([0.5, 0.3, 1.0], CihDetection(np.array([np.nan, np.nan]), np.nan, False))
     assert cmd.phase is Phase.ROTATE and cmd.status is Status.OK
     assert np.allclose(cmd.v_c, 0) and np.linalg.norm(cmd.w_c) > 0
@@ -42,13 +48,14 @@ def test_lost_target_zero_command_then_fallback():
     s = make(lost_timeout_s=0.025)
     s.step([0.0, 0.0, 1.0], seen())
     assert s.phase is Phase.TRANSLATE
-    for bad in (CihDetection(np.array([np.nan, 1.0]), AREA_1M, True),
-                CihDetection(np.array([-50.0, 100.0]), AREA_1M, True),
-                CihDetection(np.array([170.0, 120.0]), -1.0, True)):
+    statuses = []
+    for bad in (CihDetection(np.array([-50.0, 100.0]), AREA_1M, True),  # outside the image: lost
+                CihDetection(np.array([np.nan, 1.0]), AREA_1M, True),  # a NaN centroid: unusable
+                CihDetection(np.array([170.0, 120.0]), -1.0, True)):  # a negative area: unusable
         cmd = s.step([0.0, 0.0, 1.0], bad)
-        if s.phase is Phase.TRANSLATE:
-            assert cmd.status is Status.TARGET_LOST
-            assert np.all(cmd.v_c == 0) and np.all(cmd.w_c == 0)
+        statuses.append(cmd.status)
+        assert np.all(cmd.v_c == 0) and np.all(cmd.w_c == 0)
+    assert statuses == [Status.TARGET_LOST, Status.INVALID_ESTIMATE, Status.INVALID_ESTIMATE]
     assert s.phase is Phase.ROTATE  # 3 ticks x 10 ms > 25 ms
 
 
@@ -73,7 +80,7 @@ def test_invalid_estimate():
 
 def test_saturation_preserves_direction():
     s = make(v_max=0.05, w_max=0.1)
-    raw = make().step([0.3, 0.2, 1.0], seen())
+    raw = make(v_max=100.0, w_max=100.0).step([0.3, 0.2, 1.0], seen())
     cmd = s.step([0.3, 0.2, 1.0], seen())
     assert cmd.status is Status.SATURATED
     assert np.isclose(np.linalg.norm(cmd.w_c), 0.1)
@@ -82,9 +89,9 @@ def test_saturation_preserves_direction():
 
 def test_config_validation():
     with pytest.raises(InvalidParameterError, match="z_d"):
-        SupervisorConfig(z_d=0.0)
+        SwitchingConfig(z_d=0.0)
     with pytest.raises(ValueError, match="rotation_tolerance"):
-        SupervisorConfig(rotation_tolerance=4.0)
+        SwitchingConfig(rotation_tolerance=4.0)
 
 
 finite_or_not = st.one_of(st.floats(-1e3, 1e3), st.just(float("nan")), st.just(float("inf")))
@@ -100,3 +107,29 @@ def test_never_nan(m, p, area, valid, prox):
         assert np.all(np.isfinite(cmd.v_c)) and np.all(np.isfinite(cmd.w_c))
         assert np.linalg.norm(cmd.v_c) <= 2.0 + 1e-9 and np.linalg.norm(cmd.w_c) <= 2.0 + 1e-9
         assert isinstance(cmd.status, Status)
+
+
+def test_tiny_blob_is_an_invalid_estimate_not_a_command():
+    """A "valid" 1 px^2 blob means a fruit ~30 m away: outside the working range, so no command (issue 6)."""
+    s = make()
+    s.step([0.0, 0.0, 1.0], seen())
+    assert s.phase is Phase.TRANSLATE
+    cmd = s.step([0.0, 0.0, 1.0], CihDetection(np.array([170.0, 120.0]), 1.0, True))
+    assert cmd.status is Status.INVALID_ESTIMATE
+    assert np.all(cmd.v_c == 0) and np.all(cmd.w_c == 0)
+
+
+def test_z_d_outside_the_working_range_is_rejected():
+    with pytest.raises(InvalidParameterError, match="z_d"):
+        make(z_d=1e9)
+
+
+def test_default_limits_are_finite_and_hold():
+    s = CitrusServo(cam, MEHTA_SIMULATION, CITRUS, dt=0.01)
+    assert np.isfinite(s.limits.v_max) and np.isfinite(s.limits.w_max)
+    cmd = s.step([2.0, 1.0, 0.5], seen())
+    assert np.linalg.norm(cmd.w_c) <= s.limits.w_max + 1e-12
+
+
+def test_status_prints_by_name():
+    assert str(Status.TARGET_LOST) == "TARGET_LOST" and str(Phase.ROTATE) == "ROTATE"

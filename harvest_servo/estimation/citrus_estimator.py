@@ -1,0 +1,88 @@
+"""The citrus estimator (Mehta 2016 Sects. 2-3): the fixed camera's fruit estimate expressed in the hand-camera
+frame (the input of (9)) and the hand camera's latest measurement with its size-based depth ((5)-(6)).
+
+Fixed-camera source, one of:
+
+* ``"seed_bias"`` — the seed's Section 7 setting: the fixed camera's estimate is the true fruit position plus a
+  constant bias (``estimate_b0 - fruit_b0``, [510 392 2650] vs [500 400 2500] mm), following the moving fruit;
+* ``"fixed_camera"`` — size-based localisation (4)-(6) from a fixed-camera detection
+  (:class:`~harvest_servo.estimation.fixed_camera.FixedCameraEstimator`).
+
+Either is expressed in the CIH frame with the robot's (believed) camera pose, ``m_hat' = R_r^T (m_hat_b - t_r)``.
+The hand-camera measurement is sample-and-hold: the newest frame that arrived is used until the next one. A
+measurement whose size-based depth is outside ``depth_range_m`` is not a measurement (status ``OUT_OF_RANGE``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area
+from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.errors import ConfigurationError, require_positive
+from harvest_servo.estimation.fixed_camera import FixedCameraEstimator
+from harvest_servo.geometry.se3 import SE3
+from harvest_servo.stages.records import Detection, EstimateStatus, Frame, FruitEstimate, RobotState
+
+FIXED_SOURCES = ("seed_bias", "fixed_camera")
+
+
+class CitrusEstimator:
+    """Batched over ``B`` trials."""
+
+    def __init__(self, cam: PinholeCamera, fruit: FruitGeometry, batch: int, *, bias_b: np.ndarray | None = None,
+                 fixed_camera: tuple[PinholeCamera, SE3] | None = None,
+                 depth_range_m: tuple[float, float] = (0.02, 10.0), hand_camera: str = "cih",
+                 fixed_camera_name: str = "fixed") -> None:
+        if (bias_b is None) == (fixed_camera is None):
+            raise ConfigurationError("give exactly one fixed-camera source: bias_b (seed_bias) or fixed_camera; "
+                                     f"valid sources {list(FIXED_SOURCES)}")
+        lo, hi = depth_range_m
+        require_positive("depth_range_m[0]", lo)
+        if not hi > lo:
+            raise ConfigurationError(f"depth_range_m = {depth_range_m} must satisfy 0 < min < max (m)")
+        self.cam, self.fruit, self.batch = cam, fruit, int(batch)
+        self.bias_b = None if bias_b is None else np.asarray(bias_b, float)
+        self.fixed = None if fixed_camera is None else FixedCameraEstimator(fixed_camera[0], fixed_camera[1], fruit)
+        self.depth_range_m = (float(lo), float(hi))
+        self.hand, self.fixed_name = hand_camera, fixed_camera_name
+        self.reset()
+
+    def reset(self) -> None:
+        B = self.batch
+        self._p = np.full((B, 2), np.nan)
+        self._area = np.full(B, np.nan)
+        self._valid = np.zeros(B, bool)
+        self._stamp = -np.inf
+        self._m_b = np.full((B, 3), np.nan)
+
+    def update(self, detections: Mapping[str, tuple[Frame, tuple[Detection, ...]]], robot: RobotState,
+               t: float) -> FruitEstimate:
+        if self.hand in detections:
+            frame, dets = detections[self.hand]
+            d = dets[0]
+            self._p, self._area, self._valid = d.centroid_px, d.area_px2, np.asarray(d.valid, bool)
+            self._stamp = frame.stamp_s
+        if self.fixed_name in detections:
+            _, dets = detections[self.fixed_name]
+            d = dets[0]
+            if self.bias_b is not None:
+                self._m_b = d.extra["position_b"] + self.bias_b
+            else:
+                assert self.fixed is not None
+                self._m_b = self.fixed.estimate(d.centroid_px, d.area_px2).m_b
+        pose = robot.camera_pose
+        m_hat = pose.apply_inverse(self._m_b)
+        z_hat = depth_from_area(self._area, self.cam, self.fruit, validate=False)
+        lo, hi = self.depth_range_m
+        with np.errstate(invalid="ignore"):
+            finite = np.all(np.isfinite(self._p), axis=-1) & np.isfinite(z_hat)
+            in_range = (z_hat >= lo) & (z_hat <= hi)
+        status = np.where(~self._valid, int(EstimateStatus.NO_MEASUREMENT),
+                          np.where(~finite, int(EstimateStatus.NON_FINITE),
+                                   np.where(~in_range, int(EstimateStatus.OUT_OF_RANGE), int(EstimateStatus.VALID))))
+        stamp = self._stamp if np.isfinite(self._stamp) else np.nan
+        return FruitEstimate(m_hat, "cih", self._p, z_hat, self._valid & finite & in_range, status, stamp,
+                             self._area)
