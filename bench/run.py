@@ -1,33 +1,56 @@
-"""Run every benchmark and write JSON: ``python -m bench.run --out out/bench`` (``make bench``)."""
+"""Run every benchmark and write JSON: ``python -m bench.run --out out/bench`` (``make bench``).
+
+Benchmarks are not tests: nothing here asserts a time. The headline keys (µs unless named) are collected at the
+top level of ``bench.json``; each module's full output is kept under its own name. Peers (the Machine Vision
+Toolbox) are timed in the same run where they are installed (``pip install -e '.[peers]'``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import platform
+import time
+import traceback
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+MODULES = ("bench_classic", "bench_citrus", "bench_arm", "bench_wang")
+HEADLINE = ("classic_ibvs_step_us", "mvtb_ibvs_step_us", "classic_ibvs_speedup_vs_mvtb", "supervisor_step_us",
+            "robust_translation_step_us", "arm_tick_us", "arm_jacobian_us", "batch_steps_per_s",
+            "ibvs_iteration_us", "event_ms")
+
+
+def collect(modules: tuple[str, ...] = MODULES) -> dict[str, Any]:
+    results: dict[str, Any] = {"machine": platform.platform(), "python": platform.python_version(),
+                               "numpy": np.__version__, "date": time.strftime("%Y-%m-%d")}
+    for name in modules:
+        try:
+            mod = importlib.import_module(f"bench.{name}")
+            results[name] = mod.run()
+        except Exception as exc:  # a broken benchmark is reported, the others still run
+            results[name] = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=3)}
+    for name in modules:
+        part = results.get(name)
+        if isinstance(part, dict):
+            for k in HEADLINE:
+                if k in part and k not in results:
+                    results[k] = part[k]
+    return results
+
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--out", default="out/bench")
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--out", default="out/bench", help="output directory (default: %(default)s)")
     args = ap.parse_args()
-    from bench import bench_citrus
-
-    results: dict[str, object] = {"machine": platform.platform(), "python": platform.python_version(),
-                                  "numpy": np.__version__, "citrus": bench_citrus.run()}
-    try:
-        from bench import bench_wang
-    except ImportError:
-        bench_wang = None
-    if bench_wang is not None:
-        results["wang"] = bench_wang.run()
+    results = collect()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench.json").write_text(json.dumps(results, indent=1))
-    print(json.dumps(results, indent=1))
+    (out / "bench.json").write_text(json.dumps(results, indent=1, allow_nan=False, default=float))
+    print(json.dumps({k: results[k] for k in HEADLINE if k in results}, indent=1))
 
 
 if __name__ == "__main__":
