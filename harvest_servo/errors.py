@@ -36,6 +36,20 @@ class UnreachableTargetError(HarvestServoError, ValueError):
     """A target lies outside a robot's reachable workspace."""
 
 
+class InfeasibleDesignError(InvalidParameterError):
+    """No gain meets a requested design (cycle time, error balls).
+
+    ``quantity`` is the parameter name of the requirement that cannot be met (e.g. ``"t_max"``, ``"e_w0"``),
+    ``value`` its value and ``reason`` says why in words, without parameter names, so that a caller (the command
+    line) can restate it under its own name for the quantity."""
+
+    def __init__(self, quantity: str, value: float, reason: str) -> None:
+        self.quantity = quantity
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{quantity} = {_fmt(float(value))} is infeasible: {reason}")
+
+
 def _fmt(x: float) -> str:
     return "inf" if math.isinf(x) and x > 0 else "-inf" if math.isinf(x) else f"{x:g}"
 

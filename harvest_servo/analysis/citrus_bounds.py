@@ -20,12 +20,13 @@ also provide (``rigorous=True``) and use for gain design.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq
 
-from harvest_servo.errors import InvalidParameterError, require_positive, require_range
+from harvest_servo.errors import InfeasibleDesignError, require_positive, require_range
 
 
 def rotation_ultimate_bound(k_w: float, eps_w: float, lam1: float = 0.5, lam2: float = 0.5) -> float:
@@ -144,10 +145,26 @@ def design_gains_for_cycle_time(t_max: float, e_w0: float, e_v20: float, r_f: fl
     cycle-time bound ``t_e_w + t_e_v2`` equals ``t_max`` (s) for the requested balls ``r_f`` (rad) and ``r_b`` (m).
 
     The time budget is split ``rotation_share : 1 - rotation_share``; each gain is the smallest one meeting its
-    share (bisection on the rigorous bound, or the closed form of (51) when ``rigorous=False``), raised if
-    needed so that the ball exceeds the ultimate bound ((33), (48)).
+    share (bisection on the rigorous bound, or the closed form of (51) when ``rigorous=False``). With the rigorous
+    bound a finite time implies that the ball exceeds the ultimate bound ((33), (48)).
+
+    Raises :class:`~harvest_servo.errors.InvalidParameterError` for an argument outside its range and
+    :class:`~harvest_servo.errors.InfeasibleDesignError` (naming the requirement) when no gain up to
+    ``MAX_DESIGN_GAIN`` meets a share of the time, or when, with the rigorous bound, the design does not
+    constrain a gain because the initial error already lies inside its ball (the bound then holds for any gain,
+    and the ball is not kept).
     """
     require_positive("t_max", t_max)
+    require_range("e_w0", e_w0, 0.0)
+    require_range("e_v20", e_v20)
+    require_positive("r_f", r_f)
+    require_positive("r_b", r_b)
+    require_positive("eps_w", eps_w)
+    require_range("eps_z", eps_z, 0.0)
+    require_range("w", w, 0.0)
+    require_range("zeta_sq", zeta_sq, 0.0)
+    require_positive("alpha", alpha)
+    require_positive("xi", xi)
     require_range("rotation_share", rotation_share, 0.0, 1.0, lo_open=True, hi_open=True)
     require_range("k_z1_fraction", k_z1_fraction, 0.0, 1.0, lo_open=True, hi_open=True)
     t_rot, t_dep = rotation_share * t_max, (1 - rotation_share) * t_max
@@ -159,26 +176,44 @@ def design_gains_for_cycle_time(t_max: float, e_w0: float, e_v20: float, r_f: fl
         return depth_time_bound(e_v20, r_b, kz * k_z1_fraction, kz * (1 - k_z1_fraction), eps_z, w, zeta_sq,
                                 alpha, xi, rigorous=rigorous)
 
-    k_w = _smallest_gain(rot_time, t_rot, "k_w")
-    k_z = _smallest_gain(dep_time, t_dep, "k_z")
+    k_w = _smallest_gain(rot_time, t_rot, t_max, f"the pointing error into the rotation ball ({r_f:g} rad)")
+    k_z = _smallest_gain(dep_time, t_dep, t_max, f"the depth error into the depth ball ({r_b:g} m)")
     bound = cycle_time_bound(e_w0, e_v20, r_f, r_b, k_w, eps_w, k_z * k_z1_fraction, k_z * (1 - k_z1_fraction),
                              eps_z, w, zeta_sq, alpha, xi, rigorous=rigorous)
+    if rigorous and not bound.valid:
+        if r_f <= bound.e_w_inf_rad:
+            raise InfeasibleDesignError(
+                "e_w0", e_w0, f"the initial pointing error is already inside the rotation ball ({r_f:g} rad), so "
+                "the cycle time does not constrain the rotation gain; give a smaller ball or a larger error")
+        raise InfeasibleDesignError(
+            "e_v20", e_v20, f"the initial depth error is already inside the depth ball ({r_b:g} m), so the cycle "
+            "time does not constrain the depth gain; give a smaller ball or a larger error")
     return GainDesign(k_w, k_z, k_z * k_z1_fraction, k_z * (1 - k_z1_fraction), bound.t_rotation_s,
                       bound.t_depth_s, bound)
 
 
-def _smallest_gain(time_of_gain: object, t_req: float, name: str) -> float:
-    f = time_of_gain  # callable: gain -> bound time, non-increasing in the gain
+#: The largest gain :func:`design_gains_for_cycle_time` searches (1/s); its time bounds saturate at 1e12 s.
+MAX_DESIGN_GAIN = 1e9
+_TIME_CAP_S = 1e12
+
+
+def _smallest_gain(time_of_gain: Callable[[float], float], t_req: float, t_max: float, what: str) -> float:
+    """The smallest gain whose time bound (non-increasing in the gain) is at most ``t_req``."""
 
     def g(k: float) -> float:
-        t = f(k)  # type: ignore[operator]
-        return (min(t, 1e12) - t_req)
+        return (min(time_of_gain(k), _TIME_CAP_S) - t_req)
 
     lo, hi = 1e-6, 1.0
     while g(hi) > 0:
         hi *= 2.0
-        if hi > 1e9:
-            raise InvalidParameterError(f"no finite {name} meets the requested time {t_req:g} s")
+        if hi > MAX_DESIGN_GAIN:
+            raise InfeasibleDesignError(
+                "t_max", t_max, f"no gain up to {MAX_DESIGN_GAIN:g} brings {what} within {t_req:g} s (its share of "
+                "the cycle time); ask for a longer cycle time or a larger ball")
     if g(lo) <= 0:
+        if time_of_gain(lo) > t_req:  # only the saturated search meets t_req: it is beyond what the bound resolves
+            raise InfeasibleDesignError(
+                "t_max", t_max, f"a share of {t_req:g} s is beyond the {_TIME_CAP_S:g} s the design resolves for "
+                f"{what}")
         return lo
     return float(brentq(g, lo, hi, xtol=1e-10, rtol=1e-10))

@@ -1,13 +1,17 @@
-"""Markdown report and claim checks of the Mehta 2016 reproduction."""
+"""Markdown reports of the Mehta 2016 reproduction and of the d_c = 140 mm demo (from JSON-able metrics, so a
+report can be regenerated from a saved ``metrics.json``)."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from harvest_servo.experiments.contract import Claim
 from harvest_servo.experiments.mehta2016.claims import fmt, select
+from harvest_servo.report.markdown import claims_table, figure_links
 
 
-def render(m: dict[str, Any]) -> str:
+def render(m: dict[str, Any], claims: list[Claim], figures: list[str]) -> str:
+    """report.md: set-up, bounds, the run tables, the claims (paper vs ours, verdict, reason), gain design, arm."""
     runs = m["runs"]
     cfg = m["config"]
     sup = cfg["switching"]
@@ -51,9 +55,7 @@ def render(m: dict[str, Any]) -> str:
                      f"{fmt(r['t_depth_s'])} | {fmt(r['t_cycle_s'])} | {fmt(r['reached'])} |")
         L.append("")
     L.append("## Section 7 claims\n")
-    L.append("| claim | gammas | verdict | evidence | reason |\n|---|---|---|---|---|")
-    for c in m["claims"]:
-        L.append(f"| {c['claim']} | {c['gamma_set']} | **{c['verdict']}** | {c['evidence']} | {c['reason']} |")
+    L += claims_table(claims)
     L.append("")
     gd = m.get("gain_design")
     if gd:
@@ -80,22 +82,22 @@ def render(m: dict[str, Any]) -> str:
                      f"{fmt(r.get('peak_joint_speed_ratio'))} |")
         L.append("")
     L.append("## Figures\n")
-    for f in m.get("figures", []):
-        L.append(f"![{f}]({f})")
+    L += figure_links(figures)
     L.append("")
     return "\n".join(L)
 
 
-def render_demo(res: dict[str, Any]) -> str:
+def render_demo(res: dict[str, Any], figures: list[str]) -> str:
     L = [f"# harvest-servo demo: Mehta 2016, d_c = {res['d_c_mm']:.0f} mm, {res['camera_hz']:g} Hz\n",
          "| controller | gammas | gamma_p (px/s) | max d_p (px/s) | steady RMS (px) | steady peak (px) | t_fov (s) "
          "| t_depth (s) | reached |", "|---|---|---|---|---|---|---|---|---|"]
     for r in res["runs"]:
-        L.append(f"| {r['controller']} | {r['gamma_set']} | {fmt(r['gamma_p_px_s'], 0)} | {fmt(r['max_dp_px_s'], 0)} "
+        gamma_p = fmt(r["gamma_p_px_s"], 0) if r["controller"] == "robust" else "—"
+        L.append(f"| {r['controller']} | {r['gamma_set']} | {gamma_p} | {fmt(r['max_dp_px_s'], 0)} "
                  f"| {fmt(r['steady_rms_px'], 2)} | {fmt(r['steady_peak_px'], 1)} | {fmt(r['t_fov_s'])} | "
                  f"{fmt(r['t_depth_s'])} | {fmt(r['reached'])} |")
     b = res["bounds"]
     L.append(f"\nUltimate bounds: e_omega_inf = {b['e_omega_inf_rad']:.3f} rad, e_v1_inf = {b['e_v1_inf_px']:.2f} px, "
              f"e_v2_inf = {b['e_v2_inf_mm']:.2f} mm; cycle-time bound {b['cycle_time_bound_s']:.2f} s.\n")
-    L += [f"![{f}]({f})" for f in res["figures"]]
+    L += figure_links(figures)
     return "\n".join(L) + "\n"
