@@ -1,4 +1,4 @@
-"""Benchmarks of the Wang et al. dual-camera IBVS: one control iteration (4)-(8) and one full event.
+"""Benchmarks of the Wang et al. dual-camera IBVS: one control iteration (4)-(8) and one full event on the runner.
 
 Run: ``.venv/bin/python -m bench.bench_wang`` (prints JSON). Target: one IBVS iteration <= 25 us.
 """
@@ -12,10 +12,10 @@ from typing import Any
 import numpy as np
 
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvs, DualCameraIbvsConfig
-from harvest_servo.control.error_compensation import CumulativeErrorCompensation
 from harvest_servo.experiments.wang.event import run_event
 from harvest_servo.experiments.wang.reproduction import WangSetup
-from harvest_servo.worlds.tomato_world import ETH_CAMERA, ETH_POSE_NOMINAL, TomatoWorld, sample_scene
+from harvest_servo.worlds.tomato_rig import ETH_CAMERA, ETH_POSE_NOMINAL
+from harvest_servo.worlds.tomato_scene import sample_scene
 
 
 def bench_iteration(n: int = 20000) -> float:
@@ -34,13 +34,13 @@ def bench_iteration(n: int = 20000) -> float:
 
 
 def bench_event(n: int = 50, seed: int = 0) -> float:
-    """Mean wall time (s) of one full randomized event (selection, IBVS, grasp, retrieve) in the world."""
+    """Mean wall time (s) of one full randomized event (selection, IBVS, grasp, retrieve) on the runner, a new
+    placement (arm at home, empty compensation) per event."""
     setup = WangSetup()
     rng = np.random.default_rng(seed)
     t = time.perf_counter()
     for _ in range(n):
-        world = TomatoWorld(sample_scene(rng, setup.plant), setup.new_robot(), rng)
-        run_event(world, setup.config(), CumulativeErrorCompensation())
+        run_event(setup.placement(), sample_scene(rng, setup.plant), rng)
     return (time.perf_counter() - t) / n
 
 

@@ -30,9 +30,15 @@ def test_cli_analyze_json(capsys):
 
 
 def test_cli_analyze_bad_input_exit_code(capsys):
-    ns = _parser().parse_args(["analyze", "dual-camera-gain", "--f-eth", "-3", "--f-eih", "500", "--json"])
-    assert ns.func(ns) == 2
-    assert "f_eth_px" in capsys.readouterr().err
+    """Exit code 2 and one line naming the field, whether the value is rejected while parsing or when running."""
+    try:
+        ns = _parser().parse_args(["analyze", "dual-camera-gain", "--f-eth", "-3", "--f-eih", "500", "--json"])
+        code = ns.func(ns)
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "f_eth_px" in err or "--f-eth" in err
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,11 @@
 * ``events``: seven consecutive events on a nearly still target, moved up 6 cm at event 6, with the cumulative
   compensation (9)-(10) on and off, same noise draws for both (Fig. 7).
 * ``campaign``: randomized plant scenes (placements of the vehicle, five events each, compensation reset per
-  placement) with the four failure mechanisms of ``sim.tomato_world`` (Sect. V-D: 68.4 %, 3.10 iterations,
+  placement) with the four failure mechanisms of ``worlds.tomato_world`` (Sect. V-D: 68.4 %, 3.10 iterations,
   21.20 s for the first event).
+
+Every event runs on the stages of ``scenarios.tomato`` (a ``TomatoPlacement`` per placement of the vehicle, one
+``Runner`` per event).
 
 Every random draw comes from ``numpy.random.Generator`` seeded by ``seed``. :func:`run` returns the metrics
 dict and does no I/O; ``harvest_servo.report.wang_figures.reproduce`` writes metrics.json, report.md and the
@@ -34,20 +37,14 @@ from harvest_servo.analysis.dual_camera_gain import (
 from harvest_servo.analysis.harvest_time import PAPER_T0_S, PAPER_TK_S, SimulatedTimeModel
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
+from harvest_servo.control.tomato_event import EventConfig
 from harvest_servo.errors import require_range
 from harvest_servo.experiments.contract import Claim, ReproductionResult, Verdict
 from harvest_servo.experiments.wang.event import EventResult, EventStatus, FailureCause, run_event
-from harvest_servo.robots.scara import DislocationSources, ScaraGeometry, ScaraRobot, inverse_kinematics
-from harvest_servo.worlds.tomato_world import (
-    HOME_POSITION,
-    CameraRig,
-    PlantParameters,
-    PlantScene,
-    Stem,
-    TomatoWorld,
-    make_tomato,
-    sample_scene,
-)
+from harvest_servo.robots.scara import DislocationSources, ScaraGeometry
+from harvest_servo.scenarios.tomato import TomatoPlacement
+from harvest_servo.worlds.tomato_rig import CameraRig
+from harvest_servo.worlds.tomato_scene import PlantParameters, PlantScene, Stem, make_tomato, sample_scene
 
 PAPER = {
     "optimal_gain_interval": list(PAPER_OPTIMAL_INTERVAL),
@@ -102,14 +99,18 @@ class WangSetup:
     gain: float = 0.2
     max_iterations: int = 10
 
-    def new_robot(self) -> ScaraRobot:
-        robot = ScaraRobot(self.geometry, self.dislocation)
-        robot.reset_joints(inverse_kinematics(self.geometry, HOME_POSITION))
-        return robot
-
     def config(self, gain: float | None = None) -> DualCameraIbvsConfig:
         return DualCameraIbvsConfig(gain=self.gain if gain is None else gain,
                                     eih_rotation_rad=self.rig.eih_rotation_rad)
+
+    def placement(self, gain: float | None = None, *, compensation: bool = True,
+                  max_iterations: int | None = None) -> TomatoPlacement:
+        """A new placement of the vehicle: the arm at the home pose (Table I, k = 0), an empty compensation memory
+        (disabled when ``compensation`` is False)."""
+        event = EventConfig(max_iterations=self.max_iterations if max_iterations is None else max_iterations)
+        return TomatoPlacement(geometry=self.geometry, dislocation=self.dislocation, rig=self.rig,
+                               ibvs=self.config(gain), event=event, time_model=self.time_model,
+                               compensation=CumulativeErrorCompensation(enabled=compensation))
 
 
 def clean_scene(centre_B: np.ndarray) -> PlantScene:
@@ -133,10 +134,8 @@ def gain_study(setup: WangSetup, gains: tuple[float, ...] = (0.5, 0.2, 0.1), see
     """Fig. 6: the same event (same scene, same noise draws) with each gain."""
     out = []
     for s in gains:
-        world = TomatoWorld(clean_scene(STUDY_TARGET_B), setup.new_robot(), np.random.default_rng(seed),
-                            rig=setup.rig)
-        r = run_event(world, setup.config(s), CumulativeErrorCompensation(), max_iterations=max_iterations,
-                      time_model=setup.time_model)
+        placement = setup.placement(s, max_iterations=max_iterations)
+        r = run_event(placement, clean_scene(STUDY_TARGET_B), np.random.default_rng(seed))
         rec = _event_record(r)
         rec["gain"] = s
         rec["damping"] = classify_damping(r.errors_px, r.converged).value
@@ -156,16 +155,13 @@ def events_study(setup: WangSetup, seed: int = 0, n_events: int = 7, move_event:
         centres.append(c)
     out: dict[str, Any] = {"target_centres_B_m": [np.round(c, 4).tolist() for c in centres]}
     for key, enabled in (("with_compensation", True), ("without_compensation", False)):
-        robot = setup.new_robot()
-        comp = CumulativeErrorCompensation(enabled=enabled)
+        placement = setup.placement(compensation=enabled)
         recs = []
         for tau, c in enumerate(centres, start=1):
-            world = TomatoWorld(clean_scene(c), robot, np.random.default_rng([seed, tau]), rig=setup.rig)
-            r = run_event(world, setup.config(), comp, max_iterations=setup.max_iterations,
-                          time_model=setup.time_model)
+            r = run_event(placement, clean_scene(c), np.random.default_rng([seed, tau]))
             rec = _event_record(r)
             rec["event"] = tau
-            rec["compensation_px"] = np.round(comp.total_px, 2).tolist()
+            rec["compensation_px"] = np.round(placement.compensation.total_px, 2).tolist()
             recs.append(rec)
         out[key] = recs
         out[f"iterations_{key}"] = [r["iterations"] for r in recs]
@@ -179,17 +175,13 @@ def campaign(setup: WangSetup, n_events: int = 200, events_per_placement: int = 
     rng = np.random.default_rng(seed)
     results: list[tuple[int, EventResult]] = []
     skipped = 0
-    robot = setup.new_robot()
-    comp = CumulativeErrorCompensation()
+    placement = setup.placement()
     bar = tqdm(total=n_events, desc="wang campaign", disable=not progress, leave=False)
     while len(results) < n_events:
         idx = len(results) % events_per_placement
         if idx == 0:
-            robot = setup.new_robot()
-            comp.reset()
-        world = TomatoWorld(sample_scene(rng, setup.plant), robot, rng, rig=setup.rig)
-        r = run_event(world, setup.config(), comp, max_iterations=setup.max_iterations,
-                      time_model=setup.time_model)
+            placement = setup.placement()
+        r = run_event(placement, sample_scene(rng, setup.plant), rng)
         if r.status is EventStatus.NO_TARGET:
             skipped += 1
             continue
@@ -201,8 +193,7 @@ def campaign(setup: WangSetup, n_events: int = 200, events_per_placement: int = 
     later = [r for i, r in results if i > 0 and r.converged]
     causes = Counter(r.cause.value for _, r in results if not r.success)
     failures = {c.value: int(causes.get(c.value, 0)) for c in FailureCause if c is not FailureCause.NONE}
-    others = Counter(r.reason.split(" at k=")[0].split(" (")[0] for _, r in results
-                     if not r.success and r.cause is FailureCause.OTHER)
+    others = Counter(r.other_key for _, r in results if not r.success and r.cause is FailureCause.OTHER)
     failed_iter = Counter(r.iterations for _, r in results if r.cause is FailureCause.PEDICEL_OCCLUSION)
     return {
         "n_events": len(results),
