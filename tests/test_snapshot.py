@@ -11,6 +11,7 @@ import pathlib
 from typing import Any
 
 import pytest
+
 from harvest_servo.experiments.registry import get_experiment
 
 SNAP = pathlib.Path(__file__).parent / "snapshots"
