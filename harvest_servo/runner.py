@@ -15,8 +15,8 @@ The last tick is the last multiple of the controller period not after ``duration
 
 from __future__ import annotations
 
+import heapq
 import sys
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -113,47 +113,41 @@ class Runner:
             ctrl.reset()
             safety.reset()
         n_ctrl, steps = tm.steps_per_tick, tm.steps
-        pending: deque[tuple[int, int, str, Frame]] = deque()  # (arrival step, order, camera, frame)
+        dt, period = tm.dt, tm.controller_period
+        # frames in flight, a heap on (arrival step, capture order): they go through perception in that order
+        pending: list[tuple[int, int, str, Frame]] = []
         order = 0
-        requested: set[str] = set()
+        requested: tuple[str, ...] | set[str] = ()
         set_time = getattr(world, "set_time", None)
+        filter_joints = getattr(safety, "filter_joints", None)
+        recorder, perception = self.recorder, self.perception
+        cams = [(c, c.name, self._n_cam[c.name], self._n_lat[c.name]) for c in self.cameras]
         show = progress and sys.stderr.isatty()
         bar = tqdm(total=steps + 1, disable=not show, desc="run", unit="step", leave=False)
         ticks, stopped = 0, False
         k = 0
         while k <= steps:
-            t = k * tm.dt
+            t = k * dt
             if set_time is not None:
                 set_time(t)
             state = robot.state(world, t)
-            for cam in self.cameras:
-                n_cam = self._n_cam[cam.name]
-                due = (k % n_cam == 0) if n_cam is not None else (cam.name in requested)
-                if due:
-                    frame = cam.capture(world, t, rng)
-                    pending.append((k + self._n_lat[cam.name], order, cam.name, frame))
+            for cam, name, n_cam, n_lat in cams:
+                if (k % n_cam == 0) if n_cam is not None else (name in requested):
+                    heapq.heappush(pending, (k + n_lat, order, name, cam.capture(world, t, rng)))
                     order += 1
-            requested = set()
             arrived: dict[str, tuple[Frame, tuple[Detection, ...]]] = {}
-            if pending:
-                keep: deque[tuple[int, int, str, Frame]] = deque()
-                for item in sorted(pending, key=lambda x: (x[0], x[1])):
-                    if item[0] <= k:
-                        name, frame = item[2], item[3]
-                        arrived[name] = (frame, self.perception[name].detect(frame, rng))
-                    else:
-                        keep.append(item)
-                pending = keep
+            while pending and pending[0][0] <= k:
+                _, _, name, frame = heapq.heappop(pending)
+                arrived[name] = (frame, perception[name].detect(frame, rng))
             estimate = est.update(arrived, state, t)
-            cmd = ctrl.step(estimate, state, t, tm.controller_period)
-            safe = safety.filter(cmd, estimate, state, t, tm.controller_period)
-            jc = robot.command(safe, state, tm.controller_period)
-            filter_joints = getattr(safety, "filter_joints", None)
+            cmd = ctrl.step(estimate, state, t, period)
+            safe = safety.filter(cmd, estimate, state, t, period)
+            jc = robot.command(safe, state, period)
             if filter_joints is not None:
-                jc = filter_joints(jc, state.q, tm.controller_period)
+                jc = filter_joints(jc, state.q, period)
             world.apply(jc)
-            self.recorder.record(t, world, state, estimate, safe, jc)
-            requested = set(safe.capture)
+            recorder.record(t, world, state, estimate, safe, jc)
+            requested = set(safe.capture) if safe.capture else ()
             ticks += 1
             if getattr(ctrl, "done", False):
                 stopped = True
@@ -161,11 +155,12 @@ class Runner:
             if k + n_ctrl > steps:
                 break
             for _ in range(n_ctrl):
-                world.step(tm.dt)
-            bar.update(n_ctrl)
+                world.step(dt)
+            if show:
+                bar.update(n_ctrl)
             k += n_ctrl
         bar.close()
-        return RunSummary(ticks, k * tm.dt, stopped, self.recorder.result())
+        return RunSummary(ticks, k * dt, stopped, recorder.result())
 
 
 __all__ = ["RunSummary", "Runner", "Timing"]

@@ -3,6 +3,7 @@
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from harvest_servo.analysis.depth_from_size import CITRUS, FruitGeometry
 from harvest_servo.analysis.disturbance_bounds import bounding_gammas
@@ -115,3 +116,54 @@ def test_fixed_camera_estimate_reaches_a_still_fruit():
                        fixed_camera=(MEHTA_FIXED, SE3.identity()), limits=FAST)
     assert np.any(tr.phase == Phase.REACHED)
     assert np.all(np.isfinite(tr.v_c))
+
+
+# --- memory: flat in the number of trials ------------------------------------------------------------------------
+
+def _tiny_run(B, record, duration=0.3, **kw):
+    g = GainTable.stack([MEHTA_SIMULATION] * B, [True] * B)
+    pose0 = SE3(np.repeat(R0[None], B, 0), np.repeat(T0[None], B, 0))
+    return run_citrus(_scene([0.2] * B), MEHTA_CIH, g, SW, CitrusTiming(dt=1e-3, duration_s=duration),
+                      np.random.default_rng(0), camera_pose0=pose0, limits=FAST, record=record, **kw)
+
+
+def _nbytes(tr):
+    return sum(a.nbytes for a in tr)
+
+
+def test_trace_memory_scales_with_decimation_not_more():
+    from harvest_servo.worlds.citrus_recorder import recorded_ticks, trace_bytes
+
+    full, s = _tiny_run(3, 1)
+    dec, _ = _tiny_run(3, 5)
+    assert s.ticks == 301 and full.t.shape == (301,) and dec.t.shape == (recorded_ticks(301, 5),) == (61,)
+    assert _nbytes(full) == trace_bytes(3, 301, 1) and _nbytes(dec) == trace_bytes(3, 301, 5)
+    assert _nbytes(full) / _nbytes(dec) == pytest.approx(301 / 61)
+    np.testing.assert_array_equal(dec.cam_t, full.cam_t[::5])  # decimation keeps the same samples
+    np.testing.assert_array_equal(dec.t, full.t[::5])
+    assert _nbytes(_tiny_run(6, 5)[0]) == trace_bytes(6, 301, 5)  # linear in the trials, nothing else kept
+
+
+def test_default_trace_is_decimated_to_the_budget():
+    from harvest_servo.scenarios.citrus import TRACE_BUDGET_BYTES, record_every
+    from harvest_servo.worlds.citrus_recorder import trace_bytes
+
+    full, _ = _tiny_run(2, None)  # small: every tick
+    assert full.t.shape == (301,)
+    budget = trace_bytes(2, 301) / 7.5
+    tr, _ = _tiny_run(2, None, trace_budget_bytes=budget)
+    assert tr is not None and 1 < 301 / tr.t.shape[0] and _nbytes(tr) <= budget
+    none, summary = _tiny_run(2, None, trace_budget_bytes=100.0)  # not even one tick fits: no trace
+    assert none is None and summary.ticks == 301
+    # 1e5 trials of an 8 s run at 1 kHz: the default keeps the trace under the budget (flat in the trials)
+    every = record_every(None, 100000, 8001)
+    assert every > 1 and trace_bytes(100000, 8001, every) <= TRACE_BUDGET_BYTES
+    assert record_every(False, 10, 10) == 0 and record_every(True, 10**6, 10**6) == 1 and record_every(3, 1, 1) == 3
+
+
+def test_bench_memory_reports_peak_rss_of_a_tiny_run():
+    from bench.bench_memory import run
+
+    out = run(trials=16, duration_s=0.02)
+    assert out["ticks"] == 21 and out["trials"] == 16
+    assert 0 < out["baseline_rss_mb"] <= out["peak_rss_mb"] < out["limit_mb"] and out["within_limit"]

@@ -27,3 +27,38 @@ def test_batched_and_validation():
     assert np.isclose(m.max_speed()[1] / m.max_speed()[0], 4.0)
     with pytest.raises(InvalidParameterError, match="r"):
         PendulumSway(-0.1)
+
+
+def _random_sway(B: int, seed: int = 0) -> PendulumSway:
+    rng = np.random.default_rng(seed)
+    return PendulumSway(rng.uniform(0.1, 0.6, B), np.deg2rad(rng.uniform(5, 15, B)), rng.uniform(4, 10, B),
+                        rng.uniform(0, 2 * np.pi, B))
+
+
+def test_chunked_max_speed_and_sweep_are_the_unchunked_numbers_exactly():
+    """The bounding gammas of the reproduction depend on these: the chunking must not change a bit."""
+    for m in (PendulumSway(0.4), PendulumSway(np.array([0.1, 0.6])), _random_sway(300)):
+        t = m._period_samples(4096)
+        want_v = np.max(np.linalg.norm(m.velocity(t), axis=-1), axis=0)
+        np.testing.assert_array_equal(m.max_speed(), want_v)
+        t = m._period_samples(2048)
+        eq = np.stack([np.zeros_like(np.asarray(m.r, float))] * 2 + [-np.asarray(m.r, float)], -1)
+        want_d = 2.0 * np.max(np.linalg.norm(m._P(t) - eq, axis=-1), axis=0)
+        np.testing.assert_array_equal(m.sweep(), want_d)
+
+
+def test_max_speed_memory_is_flat_per_trial():
+    """Peak allocation of max_speed / sweep for 4096 samples x B trials: O(1) per trial beyond the output (the
+    unchunked sampling needed 4096 x 3 floats x several temporaries, ~390 KB per trial)."""
+    import tracemalloc
+
+    peaks = {}
+    for B in (500, 4000):
+        m = _random_sway(B)
+        tracemalloc.start()
+        m.max_speed()
+        m.sweep()
+        peaks[B] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    assert peaks[4000] < 16e6  # unchunked: > 4096 * 4000 * 3 * 8 B = 393 MB
+    assert peaks[4000] < 2.0 * peaks[500]  # flat in the number of trials (chunks of fixed size)

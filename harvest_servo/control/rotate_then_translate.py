@@ -13,12 +13,24 @@ The rule, per controller tick (vectorised over trials):
    ``w_c = 0`` (the seed: "no orientation change is required during translation control"). Without a valid CIH
    measurement (out of view, behind the camera, NaN, depth outside the working range) the command is zero and the
    status ``TARGET_LOST`` (``INVALID_ESTIMATE`` when a measurement arrived but is unusable: non-finite, or a
-   size-based depth outside the estimator's working range); after ``lost_timeout_s`` of continuous loss the controller falls back to ``ROTATE`` to
-   re-acquire the fruit with the fixed camera's estimate.
-5. An unusable fixed-camera estimate during ``ROTATE`` gives a zero command and ``INVALID_ESTIMATE``.
+   size-based depth outside the estimator's working range); after ``lost_timeout_s`` of continuous loss the
+   controller falls back to ``ROTATE`` to re-acquire the fruit with the fixed camera's estimate.
+5. An unusable fixed-camera estimate (NaN, inf or zero) during ``ROTATE`` gives a zero command and
+   ``INVALID_ESTIMATE``.
 
 Limits, staleness and non-finite guards are the safety stage's job (:mod:`harvest_servo.safety`), applied to
-every controller's output. Sign conventions: those of the two laws (camera twist in the camera frame).
+every controller's output. Sign conventions: those of the two laws (camera twist in the camera frame; the rotation
+error (9) ``e_w = u theta`` with ``u = m' x z / |m' x z|``, ``e_w_dot = L_w w_c + d_w``; ``v_cz > 0`` towards a
+fruit in front of the camera).
+
+Two implementations of the same rule, the same numbers:
+
+* :class:`RotateThenTranslate`, batched over ``B`` trials, column-wise numpy (no ``(B, 3)`` reductions; every
+  expression in the evaluation order of :func:`~harvest_servo.analysis.rotation_error.rotation_error`,
+  :func:`~harvest_servo.control.robust_rotation.rotation_law` and
+  :func:`~harvest_servo.control.robust_translation.translation_law`, so the results are bit-identical to them);
+* :class:`ScalarRotateThenTranslate`, one robot on plain Python floats (``math``), the fast path of
+  :class:`~harvest_servo.control.citrus_servo.CitrusServo`; it agrees with the batched one to rounding.
 """
 
 from __future__ import annotations
@@ -29,12 +41,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_servo.analysis.rotation_error import rotation_error
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.control.gains import GainTable, RobustGains
-from harvest_servo.control.robust_rotation import rotation_law
-from harvest_servo.control.robust_translation import translation_law
-from harvest_servo.errors import require_positive, require_range
+from harvest_servo.errors import InvalidGainError, require_positive, require_range
 from harvest_servo.geometry.twist import Twist
 from harvest_servo.stages.records import (
     Command,
@@ -45,6 +54,12 @@ from harvest_servo.stages.records import (
     RobotState,
     Status,
 )
+
+_ROTATE, _TRANSLATE, _REACHED = int(Phase.ROTATE), int(Phase.TRANSLATE), int(Phase.REACHED)
+_OK, _LOST, _INVALID, _HALTED = int(Status.OK), int(Status.TARGET_LOST), int(Status.INVALID_ESTIMATE), int(
+    Status.HALTED)
+_OUT_OF_RANGE, _EST_NON_FINITE = int(EstimateStatus.OUT_OF_RANGE), int(EstimateStatus.NON_FINITE)
+_AXIS_EPS = 1e-12  # (9): the axis is undefined when |m_xy| <= 1e-12 |m_z| (as rotation_error)
 
 
 @dataclass(frozen=True)
@@ -85,6 +100,20 @@ class RotateThenTranslate:
         self.batch = int(batch)
         self.frame = camera_frame
         self.state = SwitchState.initial(self.batch)
+        g = gains
+
+        def col(x: float | np.ndarray) -> float | np.ndarray:
+            return x if np.ndim(x) == 0 else np.asarray(x, float)
+
+        # constants of (12), (20), (23) in the laws' own evaluation order
+        self._neg_k_w = -np.asarray(g.k_w, float)
+        gw = col(g.gamma_w)
+        self._gw, self._gw2, self._eps_w = gw, gw * gw, col(g.eps_w)
+        self._alpha, self._k_p, self._k_z, self._w = col(g.alpha), col(g.k_p), col(g.k_z), col(g.w)
+        gd, gp = col(g.gamma_d), col(g.gamma_p)
+        self._gd, self._gd2, self._eps_z = gd, g.gamma_d * g.gamma_d, col(g.eps_z)
+        self._gp, self._gp2, self._eps_p = gp, g.gamma_p * g.gamma_p, col(g.eps_p)
+        self._z_blind = cfg.z_d / g.alpha  # depth used where the CIH sees nothing (the command is zeroed there)
 
     def reset(self) -> None:
         self.state = SwitchState.initial(self.batch)
@@ -94,57 +123,234 @@ class RotateThenTranslate:
         return self.state.phase
 
     def step(self, estimate: FruitEstimate, robot: RobotState, t: float, dt: float) -> Command:
-        cam, gains, cfg = self.cam, self.gains, self.cfg
-        phase = self.state.phase.copy()
-        lost = self.state.lost_time.copy()
+        cam, cfg = self.cam, self.cfg
+        phase = self.state.phase
+        lost = self.state.lost_time
         B = phase.shape[0]
-        status = np.full(B, int(Status.OK))
         m_hat = np.asarray(estimate.position_m, float).reshape(B, 3)
         p_px = np.asarray(estimate.image_px, float).reshape(B, 2)
         z_hat = np.asarray(estimate.depth_m, float).reshape(B)
-        proximity = np.asarray(robot.proximity, bool).reshape(-1) if cfg.halt_on_proximity else np.zeros(B, bool)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            # 1.-2. the proximity switch (REACHED is absorbing)
+            reached = phase == _REACHED
+            if cfg.halt_on_proximity:
+                reached |= np.asarray(robot.proximity, bool).reshape(-1)
+            if reached.any():
+                phase = np.where(reached, _REACHED, phase)
 
-        reached = (phase == Phase.REACHED) | proximity
-        phase = np.where(reached, int(Phase.REACHED), phase)
+            # (9): the fixed camera's estimate must be finite and non-zero (||m|| > 0 <=> ||m||^2 > 0)
+            m0, m1, m2 = m_hat[:, 0], m_hat[:, 1], m_hat[:, 2]
+            fin = np.isfinite(m_hat)
+            est_ok = fin[:, 0] & fin[:, 1] & fin[:, 2] & ((m0 * m0 + m1 * m1) + m2 * m2 > 0)
+            all_ok = bool(est_ok.all())
+            if not all_ok:
+                m0, m1, m2 = np.where(est_ok, m0, 0.0), np.where(est_ok, m1, 0.0), np.where(est_ok, m2, 1.0)
+            s = np.hypot(m0, m1)
+            theta = np.arctan2(s, m2)
+            axis_ok = s > _AXIS_EPS * np.abs(m2)
+            if axis_ok.all():
+                e0 = (m1 / s) * theta
+                e1 = (-m0 / s) * theta
+            else:  # on the axis (theta = 0, u = 0) or straight behind (theta = pi, u = x)
+                s1 = np.where(axis_ok, s, 1.0)
+                behind = ~axis_ok & (m2 < 0)
+                theta = np.where(behind, np.pi, np.where(axis_ok, theta, 0.0))
+                e0 = np.where(behind, 1.0, np.where(axis_ok, m1 / s1, 0.0)) * theta
+                e1 = np.where(axis_ok, -m0 / s1, 0.0) * theta
+            e_w = np.empty((B, 3))
+            e_w[:, 0] = e0
+            e_w[:, 1] = e1
+            e_w[:, 2] = 0.0
+            norm_ew = np.sqrt(e0 * e0 + e1 * e1)  # e_w[2] = 0 exactly
 
-        with np.errstate(invalid="ignore"):
-            est_ok = np.all(np.isfinite(m_hat), axis=-1) & (np.linalg.norm(m_hat, axis=-1) > 0)
-            rot = rotation_error(np.where(est_ok[:, None], m_hat, [0.0, 0.0, 1.0]))
-            e_w = rot.e_w
-            visible = (np.asarray(estimate.image_valid, bool).reshape(B) & np.all(np.isfinite(p_px), axis=-1)
-                       & np.isfinite(z_hat) & (z_hat > 0) & cam.in_image(p_px, cfg.fov_margin_px))
-        norm_ew = np.linalg.norm(e_w, axis=-1)
+            # CIH measurement usable (in front, finite, inside the image by the margin)
+            margin = cfg.fov_margin_px
+            px, py = p_px[:, 0], p_px[:, 1]
+            visible = (np.asarray(estimate.image_valid, bool).reshape(B) & (z_hat > 0) & np.isfinite(z_hat)
+                       & (px >= margin) & (px <= cam.width - margin) & (py >= margin) & (py <= cam.height - margin))
+            all_visible = bool(visible.all())
 
-        start_translate = (phase == Phase.ROTATE) & visible & (norm_ew <= cfg.rotation_tolerance) & est_ok
-        phase = np.where(start_translate, int(Phase.TRANSLATE), phase)
+            rotating = phase == _ROTATE
+            start = rotating & visible & (norm_ew <= cfg.rotation_tolerance)
+            if not all_ok:
+                start &= est_ok
+            if start.any():
+                phase = np.where(start, _TRANSLATE, phase)
+                rotating = phase == _ROTATE
+            translating = phase == _TRANSLATE
 
-        w_c = rotation_law(e_w, gains.k_w, gains.gamma_w, gains.eps_w)
-        p_use = np.where(visible[:, None], p_px, cam.principal_point)
-        z_use = np.where(visible, z_hat, cfg.z_d / gains.alpha)
-        tr = translation_law(p_use, z_use, cam, cfg.z_d, gains)
+            # (12): w_c = -k_w e_w - e_w gamma_w^2 / (||e_w|| gamma_w + eps_w), while rotating
+            w_c = np.zeros((B, 3))
+            mask_w = rotating if all_ok else rotating & est_ok
+            if mask_w.any():
+                den_w = norm_ew * self._gw + self._eps_w
+                w0 = self._neg_k_w * e0 - (e0 * self._gw2) / den_w
+                w1 = self._neg_k_w * e1 - (e1 * self._gw2) / den_w
+                if mask_w.all():
+                    w_c[:, 0], w_c[:, 1] = w0, w1
+                else:
+                    w_c[:, 0], w_c[:, 1] = np.where(mask_w, w0, 0.0), np.where(mask_w, w1, 0.0)
 
-        in_rot = phase == Phase.ROTATE
-        in_tr = phase == Phase.TRANSLATE
-        v_c = np.where((in_tr & visible)[:, None], tr.v_c, 0.0)
-        w_c = np.where(in_rot[:, None] & est_ok[:, None], w_c, 0.0)
+            # (17), (18), (20), (23) on the measurement, while translating with the fruit in view (rows without a
+            # usable measurement are computed on whatever they hold and discarded)
+            ex, ey = px - cam.u0, py - cam.v0
+            az = self._alpha * z_hat
+            e_v2 = az - cfg.z_d
+            v_c = np.zeros((B, 3))
+            move = translating if all_visible else translating & visible
+            if move.any():
+                n1sq = ex * ex + ey * ey
+                vcz = self._k_z * e_v2 - self._w * n1sq
+                akp = az * self._k_p
+                vcz = vcz + (e_v2 * self._gd2) / (np.abs(e_v2) * self._gd + self._eps_z)
+                coef = (az * self._gp2) / (np.sqrt(n1sq) * self._gp + self._eps_p)
+                vx = ((akp * ex + coef * ex) + ex * vcz) / cam.fx  # -J''_v v_cz = +(p - p_d) v_cz
+                vy = ((akp * ey + coef * ey) + ey * vcz) / cam.fy
+                if move.all():
+                    v_c[:, 0], v_c[:, 1], v_c[:, 2] = vx, vy, vcz
+                else:
+                    v_c[:, 0], v_c[:, 1], v_c[:, 2] = (np.where(move, vx, 0.0), np.where(move, vy, 0.0),
+                                                       np.where(move, vcz, 0.0))
 
-        lost_now = in_tr & ~visible
-        lost = np.where(lost_now, lost + dt, 0.0)
-        est_status = np.broadcast_to(np.asarray(estimate.status).reshape(-1), (B,))
-        unusable = (est_status == int(EstimateStatus.OUT_OF_RANGE)) | (est_status == int(EstimateStatus.NON_FINITE))
-        status = np.where(lost_now, np.where(unusable, int(Status.INVALID_ESTIMATE), int(Status.TARGET_LOST)), status)
-        fallback = lost_now & (lost > cfg.lost_timeout_s)
-        phase = np.where(fallback, int(Phase.ROTATE), phase)
-        lost = np.where(fallback, 0.0, lost)
-        status = np.where(in_rot & ~est_ok, int(Status.INVALID_ESTIMATE), status)
+            status = np.zeros(B, int)  # Status.OK
+            lost_now = translating & ~visible
+            if lost_now.any():
+                lost = np.where(lost_now, lost + dt, 0.0)
+                est_status = np.broadcast_to(np.asarray(estimate.status).reshape(-1), (B,))
+                unusable = (est_status == _OUT_OF_RANGE) | (est_status == _EST_NON_FINITE)
+                status = np.where(lost_now, np.where(unusable, _INVALID, _LOST), status)
+                fallback = lost_now & (lost > cfg.lost_timeout_s)
+                if fallback.any():
+                    phase = np.where(fallback, _ROTATE, phase)
+                    lost = np.where(fallback, 0.0, lost)
+            elif lost.any():
+                lost = np.zeros(B)
+            if not all_ok:
+                status = np.where(rotating & ~est_ok, _INVALID, status)
 
-        halted = phase == Phase.REACHED
-        v_c = np.where(halted[:, None], 0.0, v_c)
-        w_c = np.where(halted[:, None], 0.0, w_c)
-        status = np.where(halted, int(Status.HALTED), status)
+            halted = phase == _REACHED
+            if halted.any():
+                v_c[halted] = 0.0
+                w_c[halted] = 0.0
+                status = np.where(halted, _HALTED, status)
 
+            e_v1 = np.empty((B, 2))
+            if all_visible:
+                e_v1[:, 0], e_v1[:, 1] = ex, ey
+            else:
+                e_v1[:, 0], e_v1[:, 1] = np.where(visible, ex, np.nan), np.where(visible, ey, np.nan)
+                e_v2 = np.where(visible, e_v2, np.nan)
         self.state = SwitchState(phase, lost)
-        errors = {"e_w": e_w, "e_v1": np.where(visible[:, None], tr.e_v1, np.nan),
-                  "e_v2": np.where(visible, tr.e_v2, np.nan)}
+        errors = {"e_w": e_w, "e_v1": e_v1, "e_v2": e_v2}
         return Command(CommandKind.TWIST, status, twist=Twist(v_c, w_c, self.frame), phase=phase.copy(),
                        errors=errors)
+
+
+class ScalarStep(NamedTuple):
+    """One tick of :class:`ScalarRotateThenTranslate` (plain floats): camera twist (m/s, rad/s), status and phase
+    (int values of :class:`Status`, :class:`Phase`), and the errors (9) (rad), (17) (px), (18) (m) (NaN where
+    the CIH has no usable measurement)."""
+
+    v: tuple[float, float, float]
+    w: tuple[float, float, float]
+    status: int
+    phase: int
+    e_w: tuple[float, float, float]
+    e_v1: tuple[float, float]
+    e_v2: float
+
+
+class ScalarRotateThenTranslate:
+    """:class:`RotateThenTranslate` for one robot on plain Python floats (the same rule and laws, no numpy).
+
+    ``step(m0, m1, m2, px, py, z_hat, image_valid, estimate_status, proximity, dt)``: the fixed camera's estimate in
+    the CIH frame (m), the CIH centroid (px) and size-based depth (m), whether that measurement is valid, its
+    :class:`EstimateStatus` value, the infrared switch, and the controller period (s)."""
+
+    def __init__(self, cam: PinholeCamera, gains: RobustGains, cfg: SwitchingConfig) -> None:
+        if not isinstance(gains, RobustGains):
+            raise InvalidGainError(f"gains must be one RobustGains for a single robot, got {type(gains).__name__} "
+                                   "(use RotateThenTranslate for a GainTable of trials)")
+        self.cam, self.gains, self.cfg = cam, gains, cfg
+        g = gains
+        self._c = (-g.k_w, g.gamma_w, g.gamma_w * g.gamma_w, g.eps_w, g.alpha, g.k_p, g.k_z, g.w, g.gamma_d,
+                   g.gamma_d * g.gamma_d, g.eps_z, g.gamma_p, g.gamma_p * g.gamma_p, g.eps_p)
+        m = cfg.fov_margin_px
+        self._box = (m, cam.width - m, m, cam.height - m)
+        self._z_blind = cfg.z_d / g.alpha
+        self.reset()
+
+    def reset(self) -> None:
+        self.phase = _ROTATE
+        self.lost_time = 0.0
+
+    def step(self, m0: float, m1: float, m2: float, px: float, py: float, z_hat: float, image_valid: bool,
+             estimate_status: int, proximity: bool, dt: float) -> ScalarStep:
+        isfinite = math.isfinite
+        cfg, cam = self.cfg, self.cam
+        (neg_k_w, gw, gw2, eps_w, alpha, k_p, k_z, w_z, gd, gd2, eps_z, gp, gp2, eps_p) = self._c
+        phase = self.phase
+        if phase == _REACHED or (proximity and cfg.halt_on_proximity):
+            phase = _REACHED
+        # (9)
+        est_ok = isfinite(m0) and isfinite(m1) and isfinite(m2) and math.sqrt((m0 * m0 + m1 * m1) + m2 * m2) > 0
+        if not est_ok:
+            m0, m1, m2 = 0.0, 0.0, 1.0
+        s = math.hypot(m0, m1)
+        theta = math.atan2(s, m2)
+        if s > _AXIS_EPS * abs(m2):
+            e0, e1 = (m1 / s) * theta, (-m0 / s) * theta
+        elif m2 < 0:
+            theta = math.pi
+            e0, e1 = theta, 0.0
+        else:
+            theta, e0, e1 = 0.0, 0.0, 0.0
+        norm_ew = math.sqrt(e0 * e0 + e1 * e1)
+        lo_u, hi_u, lo_v, hi_v = self._box
+        visible = (image_valid and z_hat > 0 and isfinite(z_hat) and lo_u <= px <= hi_u and lo_v <= py <= hi_v)
+        if phase == _ROTATE and visible and est_ok and norm_ew <= cfg.rotation_tolerance:
+            phase = _TRANSLATE
+        rotating, translating = phase == _ROTATE, phase == _TRANSLATE
+        # (12)
+        if rotating and est_ok:
+            den_w = norm_ew * gw + eps_w
+            w = (neg_k_w * e0 - (e0 * gw2) / den_w, neg_k_w * e1 - (e1 * gw2) / den_w, 0.0)
+        else:
+            w = (0.0, 0.0, 0.0)
+        # (17), (18), (20), (23)
+        if visible:
+            ex, ey, z_use = px - cam.u0, py - cam.v0, z_hat
+        else:
+            ex, ey, z_use = 0.0, 0.0, self._z_blind
+        n1sq = ex * ex + ey * ey
+        az = alpha * z_use
+        e_v2 = az - cfg.z_d
+        vcz = k_z * e_v2 - w_z * n1sq
+        vcz = vcz + (e_v2 * gd2) / (abs(e_v2) * gd + eps_z)
+        if translating and visible:
+            akp = az * k_p
+            coef = (az * gp2) / (math.sqrt(n1sq) * gp + eps_p)
+            v = (((akp * ex + coef * ex) + ex * vcz) / cam.fx, ((akp * ey + coef * ey) + ey * vcz) / cam.fy, vcz)
+        else:
+            v = (0.0, 0.0, 0.0)
+        status = _OK
+        lost = self.lost_time
+        if translating and not visible:
+            lost += dt
+            unusable = estimate_status == _OUT_OF_RANGE or estimate_status == _EST_NON_FINITE
+            status = _INVALID if unusable else _LOST
+            if lost > cfg.lost_timeout_s:
+                phase, lost = _ROTATE, 0.0
+        else:
+            lost = 0.0
+        if rotating and not est_ok:
+            status = _INVALID
+        if phase == _REACHED:
+            v = w = (0.0, 0.0, 0.0)
+            status = _HALTED
+        self.phase, self.lost_time = phase, lost
+        if visible:
+            e_v1: tuple[float, float] = (ex, ey)
+        else:
+            e_v1, e_v2 = (math.nan, math.nan), math.nan
+        return ScalarStep(v, w, status, phase, (e0, e1, 0.0), e_v1, e_v2)

@@ -9,8 +9,10 @@ Fixed-camera source, one of:
   (:class:`~harvest_servo.estimation.fixed_camera.FixedCameraEstimator`).
 
 Either is expressed in the CIH frame with the robot's (believed) camera pose, ``m_hat' = R_r^T (m_hat_b - t_r)``.
-The hand-camera measurement is sample-and-hold: the newest frame that arrived is used until the next one. A
-measurement whose size-based depth is outside ``depth_range_m`` is not a measurement (status ``OUT_OF_RANGE``).
+The hand-camera measurement is sample-and-hold: the newest frame that arrived is used until the next one (its
+size-based depth and status are computed once per frame). A measurement whose size-based depth is outside
+``depth_range_m`` is not a measurement (status ``OUT_OF_RANGE``). ``stamp_s`` of the estimate is the capture time of
+the newest hand-camera frame (NaN before the first), which the safety stage uses for its staleness rule.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from harvest_servo.analysis.depth_from_size import FruitGeometry, depth_from_area
+from harvest_servo.analysis.depth_from_size import FruitGeometry
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import ConfigurationError, require_positive
 from harvest_servo.estimation.fixed_camera import FixedCameraEstimator
@@ -48,6 +50,8 @@ class CitrusEstimator:
         self.fixed = None if fixed_camera is None else FixedCameraEstimator(fixed_camera[0], fixed_camera[1], fruit)
         self.depth_range_m = (float(lo), float(hi))
         self.hand, self.fixed_name = hand_camera, fixed_camera_name
+        s = float(np.sqrt(1.0 - fruit.e**2))
+        self._depth_c = (float(np.pi * s), s, cam.fx * fruit.d_ox, cam.fy * fruit.d_oy)
         self.reset()
 
     def reset(self) -> None:
@@ -57,6 +61,35 @@ class CitrusEstimator:
         self._valid = np.zeros(B, bool)
         self._stamp = -np.inf
         self._m_b = np.full((B, 3), np.nan)
+        self._hand: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (z_hat, image_valid, status)
+
+    def _hand_measurement(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(5)-(6) size-based depth (m) of the held hand-camera frame, its validity and status (once per frame)."""
+        if self._hand is None:
+            a = np.asarray(self._area, float)
+            pi_s, s, fx_dox, fy_doy = self._depth_c
+            lo, hi = self.depth_range_m
+            with np.errstate(invalid="ignore", divide="ignore"):
+                # depth_from_area (5)-(6) inline, in its evaluation order
+                if np.any(a <= 0):  # NaN stays NaN either way
+                    a = np.where(a > 0, a, np.nan)
+                d_ix = 2.0 * np.sqrt(a / pi_s)
+                d_iy = 2.0 * np.sqrt(a * s / np.pi)
+                z_hat = (fx_dox * d_iy + fy_doy * d_ix) / (2.0 * d_ix * d_iy)
+                p = np.asarray(self._p, float).reshape(-1, 2)
+                finite = np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]) & np.isfinite(z_hat)
+                in_range = (z_hat >= lo) & (z_hat <= hi)
+            ok = finite & in_range
+            valid = self._valid & ok
+            if valid.all():
+                status = np.zeros(valid.shape, int)  # EstimateStatus.VALID
+            else:
+                status = np.where(~self._valid, int(EstimateStatus.NO_MEASUREMENT),
+                                  np.where(~finite, int(EstimateStatus.NON_FINITE),
+                                           np.where(~in_range, int(EstimateStatus.OUT_OF_RANGE),
+                                                    int(EstimateStatus.VALID))))
+            self._hand = (z_hat, valid, status)
+        return self._hand
 
     def update(self, detections: Mapping[str, tuple[Frame, tuple[Detection, ...]]], robot: RobotState,
                t: float) -> FruitEstimate:
@@ -65,6 +98,7 @@ class CitrusEstimator:
             d = dets[0]
             self._p, self._area, self._valid = d.centroid_px, d.area_px2, np.asarray(d.valid, bool)
             self._stamp = frame.stamp_s
+            self._hand = None
         if self.fixed_name in detections:
             _, dets = detections[self.fixed_name]
             d = dets[0]
@@ -73,16 +107,7 @@ class CitrusEstimator:
             else:
                 assert self.fixed is not None
                 self._m_b = self.fixed.estimate(d.centroid_px, d.area_px2).m_b
-        pose = robot.camera_pose
-        m_hat = pose.apply_inverse(self._m_b)
-        z_hat = depth_from_area(self._area, self.cam, self.fruit, validate=False)
-        lo, hi = self.depth_range_m
-        with np.errstate(invalid="ignore"):
-            finite = np.all(np.isfinite(self._p), axis=-1) & np.isfinite(z_hat)
-            in_range = (z_hat >= lo) & (z_hat <= hi)
-        status = np.where(~self._valid, int(EstimateStatus.NO_MEASUREMENT),
-                          np.where(~finite, int(EstimateStatus.NON_FINITE),
-                                   np.where(~in_range, int(EstimateStatus.OUT_OF_RANGE), int(EstimateStatus.VALID))))
+        m_hat = robot.camera_pose.apply_inverse(self._m_b)
+        z_hat, valid, status = self._hand_measurement()
         stamp = self._stamp if np.isfinite(self._stamp) else np.nan
-        return FruitEstimate(m_hat, "cih", self._p, z_hat, self._valid & finite & in_range, status, stamp,
-                             self._area)
+        return FruitEstimate(m_hat, "cih", self._p, z_hat, valid, status, stamp, self._area)

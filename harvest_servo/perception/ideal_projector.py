@@ -1,6 +1,6 @@
 """The ideal projector: the perception stage for cameras that deliver ideal projections (no image). A projection
-is a detection when the fruit is in front of the camera and its centroid inside the image; nothing else is
-changed (the camera already added its pixel noise)."""
+is a detection when the fruit is in front of the camera and its centroid inside the image (``0 <= u <= width``,
+``0 <= v <= height``, px; NaN is outside); nothing else is changed (the camera already added its pixel noise)."""
 
 from __future__ import annotations
 
@@ -15,11 +15,14 @@ class IdealProjector:
     """``detect(frame) -> detections``: validity = in front and inside the image (batched)."""
 
     def detect(self, frame: Frame, rng: np.random.Generator) -> tuple[Detection, ...]:
-        if frame.model is None:
+        model = frame.model
+        if model is None:
             return frame.projections
         out = []
         for d in frame.projections:
-            with np.errstate(invalid="ignore"):
-                valid = np.asarray(d.valid, bool) & frame.model.in_image(d.centroid_px)
-            out.append(replace(d, valid=valid))
+            p = np.asarray(d.centroid_px, float)
+            u, v = p[..., 0], p[..., 1]
+            # PinholeCamera.in_image with no margin, column-wise (ordered comparisons with NaN are False)
+            inside = (u >= 0.0) & (u <= model.width) & (v >= 0.0) & (v <= model.height)
+            out.append(replace(d, valid=np.asarray(d.valid, bool) & inside))
         return tuple(out)

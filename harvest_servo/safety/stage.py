@@ -4,15 +4,22 @@ Rules, in order, per trial (vectorised; the output is always finite and within t
 
 1. **Non-finite** twist, setpoint or robot state (pose NaN/inf): zero twist (setpoints: the last safe one is held),
    status ``NON_FINITE``.
-2. **Stale** measurement: when the newest hand-camera frame (the estimate's ``stamp_s``) is older than
-   ``limits.timeout_s`` (frames stopped arriving; before the first frame nothing is stale), the previous safe twist is decelerated to zero at ``v_decel``/``w_decel``
-   (a smooth halt, not a step), status ``STALE``.
-3. **Saturation**: ``||v|| <= v_max`` and ``||w|| <= w_max``, direction preserved; status ``SATURATED`` where the
-   controller said ``OK``.
+2. **Stale** measurement: when the newest hand-camera frame (the estimate's ``stamp_s``, s) is older than
+   ``limits.timeout_s`` (frames stopped arriving; before the first frame, ``stamp_s`` NaN, nothing is stale), the
+   previous safe twist is decelerated towards zero by ``v_decel dt`` (m/s) and ``w_decel dt`` (rad/s) per tick, along
+   its own direction (a smooth halt, never a larger step), status ``STALE`` (``HALTED`` is kept).
+3. **Saturation**: ``||v|| <= v_max`` and ``||w|| <= w_max``, direction preserved, overflow-safe (a finite 1e300
+   command saturates along its own direction, see :mod:`harvest_servo.safety.limits`); status ``SATURATED`` where
+   the controller said ``OK``.
 
 The controller's own statuses (``TARGET_LOST``, ``INVALID_ESTIMATE``, ``HALTED``) pass through. Joint commands get
-:meth:`SafetyStage.filter_joints`: joint speeds scaled uniformly into ``qdot_max`` and stopped at the position bounds
-(with the margin), status ``JOINT_LIMIT``.
+:meth:`SafetyStage.filter_joints`: joint speeds scaled uniformly into ``qdot_max`` and motion towards a position
+bound stopped at the bound (with the margin), status ``JOINT_LIMIT``; non-finite joint rates or positions give a
+zero command, status ``NON_FINITE``. The twist is the camera twist of the seed's laws (12), (20), (23), in the
+camera frame; this stage changes its magnitude only, never its direction (except to zero).
+
+A scalar twin for one robot (plain floats, the same rules to rounding) is
+:class:`harvest_servo.safety.scalar.ScalarSafety`.
 """
 
 from __future__ import annotations
@@ -21,13 +28,58 @@ from dataclasses import replace
 
 import numpy as np
 
+from harvest_servo.errors import InvalidParameterError
 from harvest_servo.geometry.twist import Twist
-from harvest_servo.safety.limits import JointLimits, TwistLimits, saturate_norm, scale_joint_rates
+from harvest_servo.safety.limits import EPS, SHRINK, JointLimits, TwistLimits, saturate_norm, scale_joint_rates
 from harvest_servo.stages.records import Command, CommandKind, JointCommand, RobotState, Status
 
+_OK, _SAT, _HALTED = int(Status.OK), int(Status.SATURATED), int(Status.HALTED)
+_STALE, _NON_FINITE, _JOINT = int(Status.STALE), int(Status.NON_FINITE), int(Status.JOINT_LIMIT)
+_ONES9 = np.ones(9)
+_ONES3 = np.ones(3)
 
-def _finite_rows(x: np.ndarray) -> np.ndarray:
-    return np.all(np.isfinite(x), axis=-1)
+
+def _finite3(x: np.ndarray) -> np.ndarray:
+    """Rows of a ``(B, 3)`` array that are finite (column-wise: far cheaper than ``all(axis=-1)``)."""
+    f = np.isfinite(x)
+    return f[:, 0] & f[:, 1] & f[:, 2]
+
+
+def _pose_finite(pose: object, batch: int) -> np.ndarray:
+    """Trials whose pose (``R``, ``t``) is finite: ``0 * x`` is 0 for a finite entry and NaN otherwise, and a sum
+    of such terms is 0 exactly when every entry is finite (never overflows)."""
+    R = np.asarray(pose.R, float)  # type: ignore[attr-defined]
+    t = np.asarray(pose.t, float)  # type: ignore[attr-defined]
+    with np.errstate(invalid="ignore"):
+        ok = ((R.reshape(-1, 9) * 0.0) @ _ONES9 + (t.reshape(-1, 3) * 0.0) @ _ONES3) == 0.0
+    return ok if ok.shape[0] == batch else np.broadcast_to(ok, (batch,))
+
+
+def _norm3(x: np.ndarray) -> np.ndarray:
+    """``||x||`` of the rows of a ``(B, 3)`` array; bit-identical to ``np.linalg.norm(x, axis=-1)``."""
+    x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
+    return np.sqrt((x0 * x0 + x1 * x1) + x2 * x2)
+
+
+def _saturate3(x: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Saturation of finite ``(B, 3)`` rows; ``None`` mask when no row is over (the common case, one norm)."""
+    with np.errstate(over="ignore"):
+        over = _norm3(x) > limit
+    if not over.any():
+        return x, None
+    return saturate_norm(x, limit)
+
+
+def decelerate(x: np.ndarray, step: float) -> np.ndarray:
+    """Reduce each row's norm by ``step`` (not below zero), direction preserved.
+
+    The reduction is ``step (1 - 8 eps) - 4 eps ||x||`` so that the realised change ``||x - x_new||``, rounding
+    included, never exceeds ``step`` (a smooth halt at the configured deceleration, to ~1e-15 relative)."""
+    x = np.asarray(x, float)
+    n = np.sqrt(np.sum(x * x, axis=-1))
+    s = np.maximum(step * SHRINK - 4.0 * EPS * n, 0.0)
+    scale = np.where(n > s, (n - s) / np.where(n > 0, n, 1.0), 0.0)
+    return x * scale[..., None]
 
 
 class SafetyStage:
@@ -43,90 +95,129 @@ class SafetyStage:
 
     def reset(self) -> None:
         self._last_v = self._last_w = self._last_setpoint = None
+        self.last_joint_status = Status.OK
 
     def filter(self, command: Command, estimate: object, robot: RobotState, t: float, dt: float) -> Command:
+        if not 0.0 < dt < np.inf:
+            raise InvalidParameterError(f"dt = {dt!r} s must be finite and > 0; valid range (0, inf)")
         if command.kind is CommandKind.TWIST and command.twist is not None:
             return self._filter_twist(command, estimate, robot, t, dt)
         if command.kind is CommandKind.SETPOINT and command.setpoint_m is not None:
-            return self._filter_setpoint(command)
+            return self._filter_setpoint(command, robot)
         return command
+
+    def _stale(self, estimate: object, t: float, batch: int) -> np.ndarray | None:
+        """Trials whose newest measurement is older than the timeout; ``None`` when no trial is stale."""
+        stamp = getattr(estimate, "stamp_s", None)
+        if stamp is None:
+            return None
+        timeout = self.limits.timeout_s
+        if np.ndim(stamp) == 0:
+            st = float(stamp)
+            return np.ones(batch, bool) if (np.isfinite(st) and t - st > timeout) else None
+        st = np.broadcast_to(np.asarray(stamp, float).reshape(-1), (batch,))
+        with np.errstate(invalid="ignore"):
+            stale = np.isfinite(st) & (t - st > timeout)
+        return stale if stale.any() else None
 
     def _filter_twist(self, command: Command, estimate: object, robot: RobotState, t: float, dt: float) -> Command:
         lim = self.limits
         tw = command.twist
         assert tw is not None
-        v = np.array(tw.v, float, copy=True)
-        w = np.array(tw.w, float, copy=True)
-        status = np.array(command.status, copy=True)
-        single = v.ndim == 1
-        if single:
-            v, w, status = v[None], w[None], status.reshape(1)
+        v_in = np.asarray(tw.v, float)
+        w_in = np.asarray(tw.w, float)
+        single = v_in.ndim == 1
+        v, w = v_in.reshape(-1, 3), w_in.reshape(-1, 3)
         B = v.shape[0]
-        if self._last_v is None or self._last_v.shape != v.shape:
+        status = np.asarray(command.status).reshape(-1)
+        if status.shape[0] != B:
+            status = np.broadcast_to(status, (B,))
+        if self._last_v is None or self._last_v.shape != v.shape or self._last_w is None:
             self._last_v, self._last_w = np.zeros_like(v), np.zeros_like(w)
         # 1. non-finite command or robot state
-        pose_ok = _finite_rows(np.asarray(robot.camera_pose.t, float).reshape(-1, 3))
-        pose_ok = pose_ok & np.all(np.isfinite(np.asarray(robot.camera_pose.R, float).reshape(-1, 9)), axis=-1)
-        bad = ~(_finite_rows(v) & _finite_rows(w)) | ~np.broadcast_to(pose_ok, (B,))
-        # 2. stale measurements: decelerate the previous safe command to zero
-        stamp = getattr(estimate, "stamp_s", None)
-        if stamp is None:
-            stale = np.zeros(B, bool)
-        else:
-            st = np.broadcast_to(np.asarray(stamp, float).reshape(-1), (B,))
-            with np.errstate(invalid="ignore"):
-                stale = np.isfinite(st) & (t - st > lim.timeout_s)
-        if np.any(stale):
-            v_prev, w_prev = self._last_v, self._last_w
-            v_dec = _decelerate(v_prev, lim.v_decel * dt)
-            w_dec = _decelerate(w_prev, lim.w_decel * dt)
-            v = np.where(stale[:, None], v_dec, v)
-            w = np.where(stale[:, None], w_dec, w)
-            status = np.where(stale & (status != int(Status.HALTED)), int(Status.STALE), status)
-        # 3. saturation (direction preserved)
-        v, sat_v = saturate_norm(np.where(bad[:, None], 0.0, v), lim.v_max)
-        w, sat_w = saturate_norm(np.where(bad[:, None], 0.0, w), lim.w_max)
-        status = np.where((status == int(Status.OK)) & (sat_v | sat_w), int(Status.SATURATED), status)
-        status = np.where(bad, int(Status.NON_FINITE), status)
+        bad = ~(_finite3(v) & _finite3(w) & _pose_finite(robot.camera_pose, B))
+        any_bad = bool(bad.any())
+        # 2. stale measurements: decelerate the previous safe command towards zero
+        stale = self._stale(estimate, t, B)
+        if stale is not None:
+            v = np.where(stale[:, None], decelerate(self._last_v, lim.v_decel * dt), v)
+            w = np.where(stale[:, None], decelerate(self._last_w, lim.w_decel * dt), w)
+            status = np.where(stale & (status != _HALTED), _STALE, status)
+        if any_bad:
+            v = np.where(bad[:, None], 0.0, v)
+            w = np.where(bad[:, None], 0.0, w)
+        # 3. saturation (direction preserved, overflow-safe)
+        v, sat_v = _saturate3(v, lim.v_max)
+        w, sat_w = _saturate3(w, lim.w_max)
+        if sat_v is not None or sat_w is not None:
+            sat = sat_v if sat_w is None else (sat_w if sat_v is None else sat_v | sat_w)
+            status = np.where((status == _OK) & sat, _SAT, status)
+        if any_bad:
+            status = np.where(bad, _NON_FINITE, status)
         self._last_v, self._last_w = v, w
+        if stale is None and not any_bad and sat_v is None and sat_w is None:
+            return command  # nothing to change (the common case)
         if single:
             v, w, status = v[0], w[0], status[0:1]
         return replace(command, twist=Twist(v, w, tw.frame), status=status)
 
-    def _filter_setpoint(self, command: Command) -> Command:
+    def _filter_setpoint(self, command: Command, robot: RobotState) -> Command:
+        """Per trial: a finite setpoint (and robot pose) passes and becomes the one held; a non-finite one is
+        replaced by the last safe setpoint of its trial, status ``NON_FINITE``. When a non-finite trial has no safe
+        setpoint yet the command becomes ``CommandKind.NONE`` (the robot stage holds position)."""
         sp = np.asarray(command.setpoint_m, float)
-        if np.all(np.isfinite(sp)):
-            self._last_setpoint = sp.copy()
-            return command
+        rows = sp.reshape(1, -1) if sp.ndim <= 1 else sp.reshape(sp.shape[0], -1)
+        B = rows.shape[0]
+        ok = np.all(np.isfinite(rows), axis=-1) & _pose_finite(robot.camera_pose, B)
         held = self._last_setpoint
-        status = np.full(np.shape(command.status), int(Status.NON_FINITE))
-        if held is None:
+        if held is not None and held.shape != rows.shape:
+            held = None
+        if ok.all():
+            self._last_setpoint = rows.copy()
+            return command
+        status = np.array(np.broadcast_to(np.asarray(command.status).reshape(-1), (B,)), copy=True)
+        status[~ok] = _NON_FINITE
+        if held is None or not np.all(np.isfinite(held[~ok])):
             return replace(command, kind=CommandKind.NONE, setpoint_m=None, status=status)
-        return replace(command, setpoint_m=held.copy(), status=status)
+        out = np.where(ok[:, None], rows, held)
+        self._last_setpoint = out.copy()
+        return replace(command, setpoint_m=out.reshape(sp.shape), status=status)
 
     def filter_joints(self, jc: JointCommand, q: np.ndarray | None, dt: float) -> JointCommand:
-        """Joint-speed scaling and position bounds (with the margin) for a joint-velocity command."""
+        """Joint-speed scaling and position bounds (with the margin) for a joint-velocity command.
+
+        ``jc.velocity`` and ``q`` are ``(n,)`` or ``(B, n)``. Per row: non-finite rates or positions give zero
+        rates (``NON_FINITE``); otherwise the rates are scaled uniformly into ``qdot_max``, and a joint whose next
+        position ``q + qdot dt`` would pass a bound moves exactly onto it (a joint already beyond a bound and moving
+        further out stops); either gives ``JOINT_LIMIT``. Per-row statuses are in ``info["joint_status"]``,
+        the worst one in :attr:`last_joint_status`."""
         self.last_joint_status = Status.OK
         if self.joints is None or jc.velocity is None or q is None:
             return jc
         lim = self.joints
-        qdot = np.asarray(jc.velocity, float)
-        if not np.all(np.isfinite(qdot)):
-            self.last_joint_status = Status.NON_FINITE
-            return replace(jc, velocity=np.zeros_like(qdot))
+        qdot_in = np.asarray(jc.velocity, float)
+        qdot = qdot_in.reshape(-1, qdot_in.shape[-1]) if qdot_in.ndim else qdot_in.reshape(1, 1)
+        qq = np.broadcast_to(np.asarray(q, float).reshape(-1, qdot.shape[-1]), qdot.shape)
+        status = np.full(qdot.shape[0], _OK)
+        bad = ~(np.all(np.isfinite(qdot), axis=-1) & np.all(np.isfinite(qq), axis=-1))
+        qdot = np.where(bad[:, None], 0.0, qdot)
         qdot, scaled = scale_joint_rates(qdot, lim.qdot_max)
         lo, hi = lim.q_min + lim.margin, lim.q_max - lim.margin
-        q_next = np.asarray(q, float) + qdot * dt
-        blocked = ((q_next < lo) & (qdot < 0)) | ((q_next > hi) & (qdot > 0))
-        if np.any(blocked):
-            qdot = np.where(blocked, np.clip((np.clip(q, lo, hi) - q) / dt, -lim.qdot_max, lim.qdot_max), qdot)
-        if scaled or np.any(blocked):
+        with np.errstate(invalid="ignore", over="ignore"):
+            q_next = qq + qdot * dt
+            low = (q_next < lo) & (qdot < 0)
+            high = (q_next > hi) & (qdot > 0)
+            blocked = low | high
+            if np.any(blocked):
+                to_lo = np.minimum((lo - qq) / dt, 0.0)  # onto the lower bound; 0 when already below it
+                to_hi = np.maximum((hi - qq) / dt, 0.0)
+                qdot = np.where(low, np.maximum(to_lo, -lim.qdot_max), qdot)
+                qdot = np.where(high, np.minimum(to_hi, lim.qdot_max), qdot)
+        status[scaled | np.any(blocked, axis=-1)] = _JOINT
+        status[bad] = _NON_FINITE
+        if np.any(bad):
+            self.last_joint_status = Status.NON_FINITE
+        elif np.any(status == _JOINT):
             self.last_joint_status = Status.JOINT_LIMIT
-        return replace(jc, velocity=qdot)
-
-
-def _decelerate(x: np.ndarray, step: float) -> np.ndarray:
-    """Reduce each row's norm by ``step`` (not below zero), direction preserved."""
-    n = np.linalg.norm(x, axis=-1)
-    scale = np.where(n > step, (n - step) / np.where(n > 0, n, 1.0), 0.0)
-    return x * scale[..., None]
+        info = {**jc.info, "joint_status": status}
+        return replace(jc, velocity=qdot.reshape(qdot_in.shape), info=info)

@@ -3,6 +3,11 @@
 ``HandCamera`` + fixed-camera source -> ``IdealProjector`` -> ``CitrusEstimator`` -> ``RotateThenTranslate``
 (robust rotation (12), then robust translation (20)+(23)) -> ``SafetyStage`` -> ``FreeFlyer`` (or an arm) ->
 ``CitrusWorld``, all on one ``Runner``.
+
+Memory is flat in the number of trials by default: :func:`run_citrus` records the full trace only when it fits in
+``trace_budget_bytes`` (256 MiB by default) and otherwise decimates it to fit (or records nothing when not even one
+tick fits). A caller that needs every tick (the reproduction's metrics) passes ``record=True``; a batch study that
+needs none passes ``record=False``.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.control.citrus_servo import check_z_d_in_range
 from harvest_servo.control.gains import GainTable, RobustGains
 from harvest_servo.control.rotate_then_translate import RotateThenTranslate, SwitchingConfig
 from harvest_servo.errors import require_range
@@ -25,7 +31,7 @@ from harvest_servo.safety.stage import SafetyStage
 from harvest_servo.stages.recorder import Recorder
 from harvest_servo.stages.robot import Robot
 from harvest_servo.worlds.citrus_cameras import FixedCamera, FruitLocaliser, HandCamera
-from harvest_servo.worlds.citrus_recorder import CitrusTraceRecorder, Trace
+from harvest_servo.worlds.citrus_recorder import CitrusTraceRecorder, Trace, every_for_budget
 from harvest_servo.worlds.citrus_world import CameraBody, CitrusScene, CitrusWorld, FreeFlyingCamera
 
 
@@ -64,6 +70,7 @@ def citrus_runner(scene: CitrusScene, cam: PinholeCamera, gains: RobustGains | G
     ``scene.estimate_b0 - scene.fruit_b0``); otherwise the fixed camera observes the fruit and (4)-(6) localise it.
     """
     B = scene.batch
+    check_z_d_in_range(switching.z_d, float(np.max(gains.alpha)), depth_range_m)
     if body is None:
         assert camera_pose0 is not None, "give body or camera_pose0"
         body = FreeFlyingCamera(camera_pose0)
@@ -81,12 +88,35 @@ def citrus_runner(scene: CitrusScene, cam: PinholeCamera, gains: RobustGains | G
                   recorder)
 
 
+TRACE_BUDGET_BYTES = 256 * 2**20  # the default (automatic) trace of run_citrus stays below this
+
+
+def record_every(record: bool | int | None, batch: int, ticks: int,
+                 trace_budget_bytes: float = TRACE_BUDGET_BYTES) -> int:
+    """Decimation of the trace (record one tick in ``every``; 0 = no trace) for ``run_citrus``'s ``record``:
+    ``True`` every tick, an integer n >= 1 every n-th tick, ``False`` nothing, ``None`` (the default) every tick if
+    the trace of ``batch`` trials over ``ticks`` controller ticks fits in ``trace_budget_bytes``, else decimated to
+    fit (0 when not even one tick fits)."""
+    if record is None:
+        return every_for_budget(batch, ticks, trace_budget_bytes)
+    if record is False:
+        return 0
+    if record is True:
+        return 1
+    return int(require_range("record", record, 1, 1e9))
+
+
 def run_citrus(scene: CitrusScene, cam: PinholeCamera, gains: RobustGains | GainTable, switching: SwitchingConfig,
-               timing: CitrusTiming, rng: np.random.Generator, *, record: bool | int = True,
-               progress: bool = False, **kw: object) -> tuple[Trace | None, RunSummary]:
-    """Build and run; ``record`` = True (every tick), an integer (every n-th tick) or False (nothing)."""
-    every = 0 if record is False else (1 if record is True else int(record))
-    recorder = CitrusTraceRecorder(cam, every) if every else None
+               timing: CitrusTiming, rng: np.random.Generator, *, record: bool | int | None = None,
+               trace_budget_bytes: float = TRACE_BUDGET_BYTES, progress: bool = False,
+               **kw: object) -> tuple[Trace | None, RunSummary]:
+    """Build and run. ``record``: ``True`` (every tick), an integer (every n-th tick), ``False`` (nothing) or
+    ``None`` (the default: every tick while the trace fits in ``trace_budget_bytes``, else decimated to fit; see
+    :func:`record_every`). Returns the trace (``None`` without one) and the run summary."""
+    tm = timing.runner_timing()
+    ticks = tm.steps // tm.steps_per_tick + 1
+    every = record_every(record, scene.batch, ticks, trace_budget_bytes)
+    recorder = CitrusTraceRecorder(cam, every, capacity=ticks) if every else None
     runner = citrus_runner(scene, cam, gains, switching, timing, recorder=recorder, **kw)  # type: ignore[arg-type]
     summary = runner.run(rng, progress=progress)
     return (summary.record if every else None), summary

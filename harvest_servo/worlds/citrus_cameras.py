@@ -37,14 +37,29 @@ class HandCamera:
         require_range("latency_s", self.latency_s, 0.0, 10.0)
         require_range("pixel_noise_px", self.pixel_noise_px, 0.0, 1e3)
         self._area_scale = 1.0 / np.asarray(self.xi, float) ** 2
+        self._unit_scale = bool(np.all(self._area_scale == 1.0))  # x * 1.0 == x: skip it
+        self._area_k: tuple[object, float] | None = None
 
     def capture(self, world: CitrusWorld, t: float, rng: np.random.Generator) -> Frame:
-        tr = world.truth()
-        X = tr.camera_pose.apply_inverse(tr.fruit_b)
+        X = world.truth().fruit_in_camera
         cam = self.model
-        p, z = cam.project(X)
+        fruit = world.scene.fruit
+        if cam.has_distortion:
+            p, z = cam.project(X)
+            area = projected_area(z, cam, fruit)
+        else:  # PinholeCamera.project and projected_area inline, sharing z (the same expressions)
+            z = X[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zs = np.where(z > 0, z, np.nan)
+                p = np.empty((X.shape[0], 2))
+                p[:, 0] = cam.u0 + cam.fx * X[:, 0] / zs
+                p[:, 1] = cam.v0 + cam.fy * X[:, 1] / zs
+                if self._area_k is None or self._area_k[0] is not fruit:
+                    self._area_k = (fruit, np.pi * cam.fx * cam.fy * fruit.d_ox * fruit.d_oy)
+                area = self._area_k[1] / (4.0 * zs * zs)
         p_noisy = add_pixel_noise(p, self.pixel_noise_px, rng)
-        area = projected_area(z, cam, world.scene.fruit) * self._area_scale
+        if not self._unit_scale:
+            area = area * self._area_scale
         det = Detection(p_noisy, area, z > 0, depth_m=z)
         return Frame(self.name, t, cam, (det,), arrival_s=t + self.latency_s)
 
@@ -80,9 +95,17 @@ class FruitLocaliser:
     latency_s: float = 0.0
     name: str = "fixed"
 
+    def __post_init__(self) -> None:
+        self._blank: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
     def capture(self, world: CitrusWorld, t: float, rng: np.random.Generator) -> Frame:
         tr = world.truth()
         B = tr.fruit_b.shape[0]
-        det = Detection(np.full((B, 2), np.nan), np.full(B, np.nan), np.ones(B, bool),
-                        extra={"position_b": tr.fruit_b})
+        if self._blank is None or self._blank[0].shape[0] != B:  # constant (read-only) fields, built once
+            blank = (np.full((B, 2), np.nan), np.full(B, np.nan), np.ones(B, bool))
+            for a in blank:
+                a.flags.writeable = False
+            self._blank = blank
+        p, area, valid = self._blank
+        det = Detection(p, area, valid, extra={"position_b": tr.fruit_b})
         return Frame(self.name, t, None, (det,), arrival_s=t + self.latency_s)

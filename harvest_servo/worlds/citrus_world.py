@@ -3,12 +3,16 @@
 What is true lives here and only here: the CIH pose (``x_base = R x_cam + t``), the fruit position (printed
 position plus the sway (53)-(54)), the infrared proximity switch. The free-flying body realises the commanded
 camera twist exactly (SE(3) exponential, exact for a twist held over the step), as in the seed's simulation.
+
+The ground truth of the current instant is computed once and shared by the sensors of a tick (the proximity switch,
+the cameras, the recorder): it changes only when the world steps, is reset, or its clock is set to another time.
+The fruit velocity is computed only when asked for (the recorder).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -47,13 +51,31 @@ class CitrusScene:
         return self.fruit_b0 + self.motion.offset(t)
 
 
-class CitrusTruth(NamedTuple):
-    """Ground truth at one instant: hand-camera pose (batched SE3), fruit position and velocity (base, m, m/s)."""
+class CitrusTruth:
+    """Ground truth at one instant ``t`` (s): hand-camera pose (batched SE3), fruit position (base frame, m) and
+    velocity (base frame, m/s; computed on first access), and the fruit in the camera frame (m, ``R^T (m_b - t)``,
+    computed on first access)."""
 
-    camera_pose: SE3
-    fruit_b: np.ndarray
-    fruit_velocity_b: np.ndarray
-    t: float
+    __slots__ = ("_motion", "_vel", "_x", "batch", "camera_pose", "fruit_b", "t")
+
+    def __init__(self, camera_pose: SE3, fruit_b: np.ndarray, t: float, motion: PendulumSway, batch: int) -> None:
+        self.camera_pose, self.fruit_b, self.t = camera_pose, fruit_b, t
+        self._motion, self.batch = motion, batch
+        self._vel: np.ndarray | None = None
+        self._x: np.ndarray | None = None
+
+    @property
+    def fruit_velocity_b(self) -> np.ndarray:
+        if self._vel is None:
+            self._vel = np.broadcast_to(self._motion.velocity(self.t), (self.batch, 3))
+        return self._vel
+
+    @property
+    def fruit_in_camera(self) -> np.ndarray:
+        """``(B, 3)`` true fruit centre in the hand-camera frame (m)."""
+        if self._x is None:
+            self._x = self.camera_pose.apply_inverse(self.fruit_b)
+        return self._x
 
 
 class CameraBody(Protocol):
@@ -94,7 +116,7 @@ class FreeFlyingCamera:
 
     def apply(self, command: JointCommand) -> None:
         xi = np.asarray(command.velocity, float).reshape(self.batch, 6)
-        self._v, self._w = xi[:, :3], xi[:, 3:]
+        self._v, self._w = np.ascontiguousarray(xi[:, :3]), np.ascontiguousarray(xi[:, 3:])
 
     def step(self, dt: float) -> None:
         self.R, self.t = integrate_body_twist(self.R, self.t, self._v, self._w, dt)
@@ -110,12 +132,14 @@ class CitrusWorld:
         self._t = 0.0
         self._steps = 0
         self._dt = 0.0
+        self._truth: CitrusTruth | None = None
 
     def reset(self, rng: np.random.Generator) -> None:
         reset = getattr(self.body, "reset", None)
         if reset is not None:
             reset()
         self._t, self._steps = 0.0, 0
+        self._truth = None
 
     @property
     def time_s(self) -> float:
@@ -129,19 +153,28 @@ class CitrusWorld:
         self._steps += 1
         self._dt = dt
         self._t = self._steps * dt
+        self._truth = None
 
     def set_time(self, t: float) -> None:
         """The runner's clock (``k * dt``) is the world's time; this keeps them bit-identical."""
+        if t != self._t:
+            self._truth = None
         self._t = t
 
     def truth(self) -> CitrusTruth:
-        t = self._t
-        return CitrusTruth(self.body.camera_pose(), self.scene.fruit_position(t),
-                           np.broadcast_to(self.scene.motion.velocity(t), (self.batch, 3)), t)
+        """Ground truth now (computed once per instant; see the module docstring)."""
+        tr = self._truth
+        if tr is None or tr.t != self._t:
+            t = self._t
+            tr = self._truth = CitrusTruth(self.body.camera_pose(), self.scene.fruit_position(t), t,
+                                           self.scene.motion, self.batch)
+        return tr
 
     def proximity(self) -> np.ndarray:
         """The infrared switch: fruit centre within ``z_prox`` along the optical axis and one fruit radius of it."""
-        tr = self.truth()
-        X = tr.camera_pose.apply_inverse(tr.fruit_b)
-        lateral = np.hypot(X[:, 0], X[:, 1])
-        return (X[:, 2] > 0) & (X[:, 2] <= self.scene.z_prox) & (lateral <= self.scene.fruit.radius)
+        X = self.truth().fruit_in_camera
+        z = X[:, 2]
+        near = (z > 0) & (z <= self.scene.z_prox)
+        if not near.any():
+            return near
+        return near & (np.hypot(X[:, 0], X[:, 1]) <= self.scene.fruit.radius)

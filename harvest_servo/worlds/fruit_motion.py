@@ -8,15 +8,22 @@
 seed's ``d_c = {35, ..., 210} mm``. (Read as radians the sweep would exceed 2 r.) Since (53) is a velocity, the
 fruit position is ``m_b(t) = m_b + P(t) - P(0)``: at ``t = 0`` the fruit is at the printed position, at one
 extreme of its swing. Vectorised: every parameter may be an array of shape ``(B,)`` (one draw per trial).
+
+Memory: :meth:`PendulumSway.max_speed` and :meth:`PendulumSway.sweep` sample a period in chunks of at most
+``CHUNK_ELEMENTS`` (samples x trials), so their memory per trial is O(1) beyond the output, whatever the number
+of samples; the values are those of the unchunked sampling (the same expressions, exactly).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError, require_range
+
+CHUNK_ELEMENTS = 1 << 16  # samples x trials evaluated at once by max_speed / sweep
 
 
 @dataclass(frozen=True)
@@ -34,46 +41,84 @@ class PendulumSway:
             raise InvalidParameterError(f"r = {r.ravel().tolist()} must be finite and in [0, inf) m")
         require_range("amplitude", float(np.max(self.amplitude)), 0.0, np.pi / 2)
         require_range("omega", float(np.min(self.omega)), 0.0)
+        # per-instance constants (not fields): the parameters as arrays, -r, and P(0)
+        A = np.asarray(self.amplitude, float)
+        om = np.asarray(self.omega, float)
+        object.__setattr__(self, "_c", (r, A, om, -r, -A * om))
+        object.__setattr__(self, "_P0", self._P(0.0))
+
+    def _P_cols(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``P(t) = [r cos(th) sin(th), r sin(th) sin(th), -r cos(th)]``, ``th = A cos(omega t + phase)``."""
+        r, A, om, neg_r, _ = self._c  # type: ignore[attr-defined]
+        th = A * np.cos(om * t + self.phase)
+        s = np.sin(th)
+        c = np.cos(th)
+        return r * c * s, r * s * s, neg_r * c
 
     def _P(self, t: np.ndarray | float) -> np.ndarray:
-        r = np.asarray(self.r, float)
-        th = np.asarray(self.amplitude, float) * np.cos(np.asarray(self.omega, float) * t + self.phase)
-        s = np.sin(th)
-        return np.stack([r * np.cos(th) * s, r * np.sin(th) * s, -r * np.cos(th)], -1)
+        return np.stack(self._P_cols(t), -1)
 
     def offset(self, t: np.ndarray | float) -> np.ndarray:
         """Displacement from the printed fruit position (m), ``P(t) - P(0)``; shape ``(..., 3)``."""
-        return self._P(t) - self._P(0.0)
+        return self._P(t) - self._P0  # type: ignore[attr-defined]
+
+    def _velocity_cols(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r, A, om, _, neg_a_om = self._c  # type: ignore[attr-defined]
+        arg = om * t + self.phase
+        th = A * np.cos(arg)
+        thd = neg_a_om * np.sin(arg)
+        c, s = np.cos(th), np.sin(th)
+        # d/dt [r c s, r s s, -r c] with th_p = th_z = th
+        rthd = r * thd
+        return rthd * (c * c - s * s), rthd * 2 * s * c, rthd * s
 
     def velocity(self, t: np.ndarray | float) -> np.ndarray:
         """(53): fruit velocity (m/s) in the base frame."""
-        r = np.asarray(self.r, float)
-        A = np.asarray(self.amplitude, float)
-        om = np.asarray(self.omega, float)
-        arg = om * t + self.phase
-        th = A * np.cos(arg)
-        thd = -A * om * np.sin(arg)
-        c, s = np.cos(th), np.sin(th)
-        # d/dt [r c s, r s s, -r c] with th_p = th_z = th
-        return np.stack([r * thd * (c * c - s * s), r * thd * 2 * s * c, r * thd * s], -1)
+        return np.stack(self._velocity_cols(t), -1)
+
+    def _trial_shape(self) -> tuple[int, ...]:
+        return np.broadcast_shapes(np.shape(self.r), np.shape(self.amplitude), np.shape(self.omega),
+                                   np.shape(self.phase))
 
     def _period_samples(self, samples: int) -> np.ndarray:
-        shape = np.broadcast_shapes(np.shape(self.r), np.shape(self.amplitude), np.shape(self.omega),
-                                    np.shape(self.phase))
+        shape = self._trial_shape()
         frac = np.linspace(0.0, 1.0, samples).reshape((samples,) + (1,) * len(shape))
         return frac * (2 * np.pi / np.maximum(np.asarray(self.omega, float), 1e-12))
 
+    def _chunked_max(self, samples: int, fn: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """``max`` over ``samples`` instants of a period of ``fn(t) -> (S, ...)``, ``CHUNK_ELEMENTS`` at a time (the
+        instants are those of :meth:`_period_samples`, bit for bit)."""
+        shape = self._trial_shape()
+        n = int(np.prod(shape)) if shape else 1
+        frac = np.linspace(0.0, 1.0, samples).reshape((samples,) + (1,) * len(shape))
+        period = 2 * np.pi / np.maximum(np.asarray(self.omega, float), 1e-12)
+        step = max(1, CHUNK_ELEMENTS // max(n, 1))
+        out: np.ndarray | None = None
+        for i in range(0, samples, step):
+            m = np.max(fn(frac[i:i + step] * period), axis=0)
+            out = m if out is None else np.maximum(out, m)
+        assert out is not None
+        return out
+
     def max_speed(self, samples: int = 4096) -> np.ndarray:
-        """Largest fruit speed over a period (m/s), per trial."""
-        v = self.velocity(self._period_samples(samples))
-        return np.max(np.linalg.norm(v, axis=-1), axis=0)
+        """Largest fruit speed over a period (m/s), per trial (``samples`` instants, chunked)."""
+        def speed(t: np.ndarray) -> np.ndarray:  # ||velocity(t)||, as np.linalg.norm(axis=-1) evaluates it
+            a, b, c = self._velocity_cols(t)
+            return np.sqrt((a * a + b * b) + c * c)
+
+        return self._chunked_max(samples, speed)
 
     def sweep(self, samples: int = 2048) -> np.ndarray:
         """``d_c``: the largest distance between two fruit positions over a period (m), per trial."""
-        P = self._P(self._period_samples(samples))  # (S, [B,] 3)
-        # the path is symmetric about the equilibrium: its diameter is twice the largest excursion
-        eq = np.stack([np.zeros_like(np.asarray(self.r, float))] * 2 + [-np.asarray(self.r, float)], -1)
-        return 2.0 * np.max(np.linalg.norm(P - eq, axis=-1), axis=0)
+        # the path is symmetric about the equilibrium [0, 0, -r]: its diameter is twice the largest excursion
+        r = np.asarray(self.r, float)
+
+        def excursion(t: np.ndarray) -> np.ndarray:
+            a, b, c = self._P_cols(t)
+            c = c - (-r)
+            return np.sqrt((a * a + b * b) + c * c)
+
+        return 2.0 * self._chunked_max(samples, excursion)
 
 
 def sway_for_sweep(d_c: float, amplitude: float = np.deg2rad(10.0)) -> float:
