@@ -39,7 +39,8 @@ def test_rotation_law_eq12():
     n = np.linalg.norm(e)
     expected = -g.k_w * e - e * g.gamma_w**2 / (n * g.gamma_w + g.eps_w)
     np.testing.assert_allclose(rotation_law(e, g.k_w, g.gamma_w, g.eps_w), expected)
-    np.testing.assert_allclose(rotation_law(e, g.k_w, g.gamma_w, g.eps_w, robust=False), -g.k_w * e)
+    ng = g.non_robust()
+    np.testing.assert_array_equal(rotation_law(e, ng.k_w, ng.gamma_w, ng.eps_w), -g.k_w * e)  # exactly the P term
     cmd = RobustRotationController(g).step(np.array([0.0, 0.0, 1.0]))
     np.testing.assert_allclose(cmd.w_c, 0.0)
 
@@ -66,10 +67,15 @@ def test_translation_law_gives_closed_loops_21_24():
 
 
 def test_nonrobust_equals_zero_gammas():
+    """"Non-robust" is expressed once: the same laws with zero gammas, which drop exactly the robust terms."""
     p = np.array([100.0, 150.0])
-    a = translation_law(p, 0.7, cam, 0.15, g, robust=False).v_c
-    b = translation_law(p, 0.7, cam, 0.15, g.with_gammas(0.0, 0.0, 0.0)).v_c
-    np.testing.assert_allclose(a, b)
+    a = translation_law(p, 0.7, cam, 0.15, g.non_robust()).v_c
+    e1 = p - cam.principal_point
+    n1sq = float(e1 @ e1)
+    e2 = g.alpha * 0.7 - 0.15
+    vcz = g.k_z * e2 - g.w * n1sq
+    expected = np.r_[(g.alpha * 0.7 * g.k_p * e1 + e1 * vcz) / cam.focal, vcz]
+    np.testing.assert_allclose(a, expected, rtol=1e-14)
     table = GainTable.stack([g, g], [True, False])
     c = translation_law(np.stack([p, p]), np.array([0.7, 0.7]), cam, 0.15, table).v_c
     np.testing.assert_allclose(c[1], a)

@@ -189,29 +189,34 @@ def integrate_body_twist(R: np.ndarray, t: np.ndarray, v: np.ndarray, w: np.ndar
     """
     phi = np.asarray(w, float) * dt
     rho = np.asarray(v, float) * dt
-    th2 = np.sum(phi * phi, axis=-1)
+    phi, rho = np.broadcast_arrays(phi, rho)
+    p0, p1, p2 = phi[..., 0], phi[..., 1], phi[..., 2]
+    r0, r1, r2 = rho[..., 0], rho[..., 1], rho[..., 2]
+    th2 = (p0 * p0 + p1 * p1) + p2 * p2
     th = np.sqrt(th2)
     A = sinc(th)
     Bc = 0.5 * sinc(th / 2.0) ** 2
     small = th < 1e-3
     C = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / np.where(small, 1.0, th) ** 3)
-    px, py, pz = phi[..., 0], phi[..., 1], phi[..., 2]
-    dR = Bc[..., None, None] * (phi[..., :, None] * phi[..., None, :])
     diag = 1.0 - Bc * th2
-    dR[..., 0, 0] += diag
-    dR[..., 1, 1] += diag
-    dR[..., 2, 2] += diag
-    dR[..., 0, 1] -= A * pz
-    dR[..., 0, 2] += A * py
-    dR[..., 1, 0] += A * pz
-    dR[..., 1, 2] -= A * px
-    dR[..., 2, 0] -= A * py
-    dR[..., 2, 1] += A * px
-    cr = np.stack([py * rho[..., 2] - pz * rho[..., 1], pz * rho[..., 0] - px * rho[..., 2],
-                   px * rho[..., 1] - py * rho[..., 0]], -1)
-    pr = np.sum(phi * rho, axis=-1)
-    dt_body = rho + Bc[..., None] * cr + C[..., None] * (phi * pr[..., None] - th2[..., None] * rho)
-    t_new = t + np.einsum("...ij,...j->...i", R, dt_body)
+    b01, b02, b12 = Bc * (p0 * p1), Bc * (p0 * p2), Bc * (p1 * p2)
+    Ap0, Ap1, Ap2 = A * p0, A * p1, A * p2
+    dR = np.empty((*p0.shape, 3, 3))
+    dR[..., 0, 0] = Bc * (p0 * p0) + diag
+    dR[..., 1, 1] = Bc * (p1 * p1) + diag
+    dR[..., 2, 2] = Bc * (p2 * p2) + diag
+    dR[..., 0, 1] = b01 - Ap2
+    dR[..., 0, 2] = b02 + Ap1
+    dR[..., 1, 0] = b01 + Ap2
+    dR[..., 1, 2] = b12 - Ap0
+    dR[..., 2, 0] = b02 - Ap1
+    dR[..., 2, 1] = b12 + Ap0
+    pr = (p0 * r0 + p1 * r1) + p2 * r2
+    db = np.empty(p0.shape + (3,))
+    db[..., 0] = (r0 + Bc * (p1 * r2 - p2 * r1)) + C * (p0 * pr - th2 * r0)
+    db[..., 1] = (r1 + Bc * (p2 * r0 - p0 * r2)) + C * (p1 * pr - th2 * r1)
+    db[..., 2] = (r2 + Bc * (p0 * r1 - p1 * r0)) + C * (p2 * pr - th2 * r2)
+    t_new = t + np.einsum("...ij,...j->...i", R, db)
     return R @ dR, t_new
 
 

@@ -24,4 +24,7 @@ class FreeFlyer:
         if command.kind is not CommandKind.TWIST or command.twist is None:
             return JointCommand(velocity=np.zeros((self.batch, 6)))
         tw = command.twist
-        return JointCommand(velocity=np.concatenate([np.reshape(tw.v, (-1, 3)), np.reshape(tw.w, (-1, 3))], -1))
+        xi = np.empty((self.batch, 6))
+        xi[:, :3] = np.reshape(tw.v, (-1, 3))
+        xi[:, 3:] = np.reshape(tw.w, (-1, 3))
+        return JointCommand(velocity=xi)

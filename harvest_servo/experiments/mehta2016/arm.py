@@ -96,7 +96,7 @@ def arm_comparison(cfg: Mehta2016Config, rng: np.random.Generator, quick: bool =
             arm = None if world_name == "free" else ArmCameraBody(ArmCameraWorld(chain, q0, CAM_IN_FLANGE, timing.dt))
             tr, _ = run_citrus(scene, cam, gains, cfg.switching, timing, np.random.default_rng(seed),
                                camera_pose0=SE3(R0[None], t0[None]) if arm is None else None, body=arm,
-                               limits=cfg.limits)
+                               limits=cfg.limits, record=True)
             assert tr is not None
             traces[(controller, world_name)] = tr
             m = run_metrics(tr, 0, cfg, case)

@@ -125,7 +125,7 @@ def simulate_cases(cfg: Mehta2016Config, cases: list[RunCase], camera_hz: float,
     pose0 = SE3(np.repeat(SEED_R[None], B, 0), np.repeat(SEED_CAM_T[None], B, 0))
     timing = CitrusTiming.at_camera_rate(camera_hz, cfg.duration_s, cfg.dt)
     trace, _ = run_citrus(scene, cfg.cam, gains, cfg.switching, timing, rng, camera_pose0=pose0, limits=cfg.limits,
-                          progress=progress)
+                          progress=progress, record=True)
     assert trace is not None
     return trace
 
