@@ -10,7 +10,7 @@ removes exactly the second (robust) term.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -30,6 +30,16 @@ def rotation_law(e_w: np.ndarray, k_w: float | np.ndarray, gamma_w: float | np.n
     gw = np.asarray(gamma_w, float)[..., None]
     n = np.sqrt(np.sum(e_w * e_w, axis=-1, keepdims=True))
     return w - e_w * (gw * gw) / (n * gw + np.asarray(eps_w, float)[..., None])
+
+
+def rotation_law_planar(e0: Any, e1: Any, norm_ew: Any, k_w: Any, gamma_w: Any, eps_w: Any) -> tuple[Any, Any]:
+    """(12) for a pointing error whose z component is zero (the error (9)): the x and y components of ``w_c``
+    (``w_z = 0``). Takes columns (arrays over trials) or plain floats, with ``norm_ew = ||e_w||``; the same
+    arithmetic as :func:`rotation_law` in the same order, so the results are bit-identical to it. This is the form
+    the composed controller evaluates (batched and single-robot alike)."""
+    den = norm_ew * gamma_w + eps_w
+    g2 = gamma_w * gamma_w
+    return -k_w * e0 - (e0 * g2) / den, -k_w * e1 - (e1 * g2) / den
 
 
 class RotationCommand(NamedTuple):

@@ -15,7 +15,8 @@ the closed loops are (21) and (24). The non-robust baseline is the same law with
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -49,6 +50,25 @@ def translation_law(p: np.ndarray, z_hat: np.ndarray, cam: PinholeCamera, z_d: f
     v_xy = lat / cam.focal
     v_c = np.concatenate([v_xy, vcz[..., None]], axis=-1)
     return TranslationCommand(v_c, e1, e2)
+
+
+def translation_law_components(ex: Any, ey: Any, z_hat: Any, cam: PinholeCamera, z_d: float,
+                                g: RobustGains | GainTable, sqrt: Callable[[Any], Any] = np.sqrt
+                                ) -> tuple[Any, Any, Any, Any]:
+    """(18), (20), (23) on the image error ``e_v1 = (ex, ey)`` (px) and the depth ``z_hat`` (m), component by
+    component: ``(v_cx, v_cy, v_cz, e_v2)``. Takes columns (arrays over trials, with ``sqrt=np.sqrt``) or plain
+    floats (``sqrt=math.sqrt``); the arithmetic of :func:`translation_law` in the same order (bit-identical to it).
+    This is the form the composed controller evaluates (batched and single-robot alike)."""
+    n1sq = ex * ex + ey * ey
+    az = g.alpha * z_hat
+    e2 = az - z_d
+    vcz = g.k_z * e2 - g.w * n1sq
+    vcz = vcz + (e2 * (g.gamma_d * g.gamma_d)) / (abs(e2) * g.gamma_d + g.eps_z)
+    akp = az * g.k_p
+    coef = (az * (g.gamma_p * g.gamma_p)) / (sqrt(n1sq) * g.gamma_p + g.eps_p)
+    vx = ((akp * ex + coef * ex) + ex * vcz) / cam.fx  # -J''_v v_cz = +(p - p_d) v_cz
+    vy = ((akp * ey + coef * ey) + ey * vcz) / cam.fy
+    return vx, vy, vcz, e2
 
 
 class RobustTranslationController:

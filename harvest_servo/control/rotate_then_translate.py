@@ -25,10 +25,10 @@ fruit in front of the camera).
 
 Two implementations of the same rule, the same numbers:
 
-* :class:`RotateThenTranslate`, batched over ``B`` trials, column-wise numpy (no ``(B, 3)`` reductions; every
-  expression in the evaluation order of :func:`~harvest_servo.analysis.rotation_error.rotation_error`,
-  :func:`~harvest_servo.control.robust_rotation.rotation_law` and
-  :func:`~harvest_servo.control.robust_translation.translation_law`, so the results are bit-identical to them);
+* :class:`RotateThenTranslate`, batched over ``B`` trials, column-wise numpy (no ``(B, 3)`` reductions; the
+  error in the evaluation order of :func:`~harvest_servo.analysis.rotation_error.rotation_error`, the laws through
+  their component forms :func:`~harvest_servo.control.robust_rotation.rotation_law_planar` and
+  :func:`~harvest_servo.control.robust_translation.translation_law_components`, bit-identical to the vector laws);
 * :class:`ScalarRotateThenTranslate`, one robot on plain Python floats (``math``), the fast path of
   :class:`~harvest_servo.control.citrus_servo.CitrusServo`; it agrees with the batched one to rounding.
 """
@@ -43,6 +43,8 @@ import numpy as np
 
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.control.gains import GainTable, RobustGains
+from harvest_servo.control.robust_rotation import rotation_law_planar
+from harvest_servo.control.robust_translation import translation_law_components
 from harvest_servo.errors import InvalidGainError, require_positive, require_range
 from harvest_servo.geometry.twist import Twist
 from harvest_servo.stages.records import (
@@ -101,18 +103,6 @@ class RotateThenTranslate:
         self.frame = camera_frame
         self.state = SwitchState.initial(self.batch)
         g = gains
-
-        def col(x: float | np.ndarray) -> float | np.ndarray:
-            return x if np.ndim(x) == 0 else np.asarray(x, float)
-
-        # constants of (12), (20), (23) in the laws' own evaluation order
-        self._neg_k_w = -np.asarray(g.k_w, float)
-        gw = col(g.gamma_w)
-        self._gw, self._gw2, self._eps_w = gw, gw * gw, col(g.eps_w)
-        self._alpha, self._k_p, self._k_z, self._w = col(g.alpha), col(g.k_p), col(g.k_z), col(g.w)
-        gd, gp = col(g.gamma_d), col(g.gamma_p)
-        self._gd, self._gd2, self._eps_z = gd, g.gamma_d * g.gamma_d, col(g.eps_z)
-        self._gp, self._gp2, self._eps_p = gp, g.gamma_p * g.gamma_p, col(g.eps_p)
         self._z_blind = cfg.z_d / g.alpha  # depth used where the CIH sees nothing (the command is zeroed there)
 
     def reset(self) -> None:
@@ -183,9 +173,8 @@ class RotateThenTranslate:
             w_c = np.zeros((B, 3))
             mask_w = rotating if all_ok else rotating & est_ok
             if mask_w.any():
-                den_w = norm_ew * self._gw + self._eps_w
-                w0 = self._neg_k_w * e0 - (e0 * self._gw2) / den_w
-                w1 = self._neg_k_w * e1 - (e1 * self._gw2) / den_w
+                g = self.gains
+                w0, w1 = rotation_law_planar(e0, e1, norm_ew, g.k_w, g.gamma_w, g.eps_w)
                 if mask_w.all():
                     w_c[:, 0], w_c[:, 1] = w0, w1
                 else:
@@ -194,18 +183,11 @@ class RotateThenTranslate:
             # (17), (18), (20), (23) on the measurement, while translating with the fruit in view (rows without a
             # usable measurement are computed on whatever they hold and discarded)
             ex, ey = px - cam.u0, py - cam.v0
-            az = self._alpha * z_hat
-            e_v2 = az - cfg.z_d
+            e_v2 = self.gains.alpha * z_hat - cfg.z_d
             v_c = np.zeros((B, 3))
             move = translating if all_visible else translating & visible
             if move.any():
-                n1sq = ex * ex + ey * ey
-                vcz = self._k_z * e_v2 - self._w * n1sq
-                akp = az * self._k_p
-                vcz = vcz + (e_v2 * self._gd2) / (np.abs(e_v2) * self._gd + self._eps_z)
-                coef = (az * self._gp2) / (np.sqrt(n1sq) * self._gp + self._eps_p)
-                vx = ((akp * ex + coef * ex) + ex * vcz) / cam.fx  # -J''_v v_cz = +(p - p_d) v_cz
-                vy = ((akp * ey + coef * ey) + ey * vcz) / cam.fy
+                vx, vy, vcz, _ = translation_law_components(ex, ey, z_hat, cam, cfg.z_d, self.gains)
                 if move.all():
                     v_c[:, 0], v_c[:, 1], v_c[:, 2] = vx, vy, vcz
                 else:
@@ -273,8 +255,6 @@ class ScalarRotateThenTranslate:
                                    "(use RotateThenTranslate for a GainTable of trials)")
         self.cam, self.gains, self.cfg = cam, gains, cfg
         g = gains
-        self._c = (-g.k_w, g.gamma_w, g.gamma_w * g.gamma_w, g.eps_w, g.alpha, g.k_p, g.k_z, g.w, g.gamma_d,
-                   g.gamma_d * g.gamma_d, g.eps_z, g.gamma_p, g.gamma_p * g.gamma_p, g.eps_p)
         m = cfg.fov_margin_px
         self._box = (m, cam.width - m, m, cam.height - m)
         self._z_blind = cfg.z_d / g.alpha
@@ -288,7 +268,7 @@ class ScalarRotateThenTranslate:
              estimate_status: int, proximity: bool, dt: float) -> ScalarStep:
         isfinite = math.isfinite
         cfg, cam = self.cfg, self.cam
-        (neg_k_w, gw, gw2, eps_w, alpha, k_p, k_z, w_z, gd, gd2, eps_z, gp, gp2, eps_p) = self._c
+        g = self.gains
         phase = self.phase
         if phase == _REACHED or (proximity and cfg.halt_on_proximity):
             phase = _REACHED
@@ -313,8 +293,8 @@ class ScalarRotateThenTranslate:
         rotating, translating = phase == _ROTATE, phase == _TRANSLATE
         # (12)
         if rotating and est_ok:
-            den_w = norm_ew * gw + eps_w
-            w = (neg_k_w * e0 - (e0 * gw2) / den_w, neg_k_w * e1 - (e1 * gw2) / den_w, 0.0)
+            w0, w1 = rotation_law_planar(e0, e1, norm_ew, g.k_w, g.gamma_w, g.eps_w)
+            w = (w0, w1, 0.0)
         else:
             w = (0.0, 0.0, 0.0)
         # (17), (18), (20), (23)
@@ -322,16 +302,11 @@ class ScalarRotateThenTranslate:
             ex, ey, z_use = px - cam.u0, py - cam.v0, z_hat
         else:
             ex, ey, z_use = 0.0, 0.0, self._z_blind
-        n1sq = ex * ex + ey * ey
-        az = alpha * z_use
-        e_v2 = az - cfg.z_d
-        vcz = k_z * e_v2 - w_z * n1sq
-        vcz = vcz + (e_v2 * gd2) / (abs(e_v2) * gd + eps_z)
         if translating and visible:
-            akp = az * k_p
-            coef = (az * gp2) / (math.sqrt(n1sq) * gp + eps_p)
-            v = (((akp * ex + coef * ex) + ex * vcz) / cam.fx, ((akp * ey + coef * ey) + ey * vcz) / cam.fy, vcz)
+            vx, vy, vcz, e_v2 = translation_law_components(ex, ey, z_use, cam, cfg.z_d, g, math.sqrt)
+            v = (vx, vy, vcz)
         else:
+            e_v2 = g.alpha * z_use - cfg.z_d
             v = (0.0, 0.0, 0.0)
         status = _OK
         lost = self.lost_time
