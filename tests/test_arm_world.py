@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from harvest_servo.errors import InvalidParameterError, UnreachableTargetError
 from harvest_servo.geometry.se3 import SE3, integrate_body_twist, inverse_twist_transform, twist_transform
 from harvest_servo.geometry.so3 import exp_so3, log_so3
-from harvest_servo.robots.dh import forward_kinematics
+from harvest_servo.robots.chain import forward_kinematics
 from harvest_servo.robots.panda import PANDA_Q_HOME, panda
 from harvest_servo.robots.resolved_rate import ResolvedRateConfig, ResolvedRateSolver
-from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
+from harvest_servo.worlds.arm_world import ArmCameraWorld, ArmStepInfo, place_arm_for_camera
 
 CHAIN = panda()
 # camera 6 cm ahead of the flange, looking along the flange z axis, rotated 90 deg about it
@@ -50,6 +52,34 @@ def test_camera_pose_is_flange_times_hand_eye() -> None:
     expect = forward_kinematics(CHAIN, PANDA_Q_HOME).compose(CAM)
     np.testing.assert_allclose(world.camera_pose().t, expect.t, atol=1e-12)
     np.testing.assert_allclose(world.camera_pose().R, expect.R, atol=1e-12)
+    np.testing.assert_array_equal(world.camera_pose().matrix(), forward_kinematics(CHAIN, PANDA_Q_HOME, CAM).matrix())
+    np.testing.assert_array_equal(world.flange_pose().matrix(), forward_kinematics(CHAIN, PANDA_Q_HOME).matrix())
+
+
+def test_poses_follow_the_joints_after_steps_and_teleports() -> None:
+    world = ArmCameraWorld(CHAIN, PANDA_Q_HOME, CAM, DT)
+    world.camera_pose()
+    world.apply_camera_twist([0.05, 0.0, 0.0], [0.0, 0.1, 0.0])
+    np.testing.assert_array_equal(world.camera_pose().matrix(), forward_kinematics(CHAIN, world.q, CAM).matrix())
+    q = PANDA_Q_HOME + 0.2
+    world.set_q(q)
+    np.testing.assert_array_equal(world.camera_pose().matrix(), forward_kinematics(CHAIN, q, CAM).matrix())
+    np.testing.assert_array_equal(world.flange_pose().matrix(), forward_kinematics(CHAIN, q).matrix())
+
+
+def test_step_equals_the_solver_on_the_base_frame_twist() -> None:
+    """apply_camera_twist = (8)^-1, rotation into the base frame, the solver, Euler step (bit for bit)."""
+    solver = ResolvedRateSolver(CHAIN, SE3(np.eye(3), np.array([0.0, 0.0, 0.1])))
+    world = ArmCameraWorld(CHAIN, PANDA_Q_HOME, CAM, DT, solver)
+    v_c, w_c = np.array([0.3, -0.2, 0.4]), np.array([0.5, 1.0, -0.8])
+    ee_in_cam = CAM.inverse().compose(solver.tool)
+    xi_ee = inverse_twist_transform(ee_in_cam.R, ee_in_cam.t) @ np.concatenate([v_c, w_c])
+    R = forward_kinematics(CHAIN, PANDA_Q_HOME, solver.tool).R
+    expect = solver.solve(PANDA_Q_HOME, np.concatenate([R @ xi_ee[:3], R @ xi_ee[3:]]), DT)
+    info = world.apply_camera_twist(v_c, w_c)
+    np.testing.assert_array_equal(info.qdot, expect.qdot)
+    np.testing.assert_array_equal(info.q, np.clip(PANDA_Q_HOME + expect.qdot * DT, CHAIN.q_min, CHAIN.q_max))
+    assert set(vars(info)) == {f.name for f in dataclasses.fields(ArmStepInfo)}
 
 
 @pytest.mark.parametrize("use_tool_solver", [False, True])

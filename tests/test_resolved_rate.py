@@ -12,16 +12,19 @@ from hypothesis import strategies as st
 from harvest_servo.errors import InvalidGainError, InvalidParameterError, UnreachableTargetError
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import exp_so3, log_so3
-from harvest_servo.robots.dh import forward_kinematics, geometric_jacobian
+from harvest_servo.robots.chain import forward_kinematics, geometric_jacobian
 from harvest_servo.robots.panda import PANDA_Q_HOME, panda
 from harvest_servo.robots.resolved_rate import (
     ResolvedRateConfig,
+    ResolvedRateResult,
     ResolvedRateSolver,
     damping_factor,
     dls_pseudoinverse,
     null_projector,
     solve_pose,
+    svd_reduced,
 )
+from harvest_servo.robots.scara import ScaraGeometry, scara_chain
 
 CHAIN = panda()
 CAM = SE3(exp_so3(np.array([0.0, 0.0, np.pi / 2])), np.array([0.05, 0.0, 0.04]))
@@ -204,6 +207,14 @@ def test_unreachable_target_raises() -> None:
     assert "position error" in str(info.value)
 
 
+def test_solver_settings_are_read_only() -> None:
+    solver = ResolvedRateSolver(CHAIN)
+    with pytest.raises(AttributeError):
+        solver.config = ResolvedRateConfig()  # type: ignore[misc]
+    with pytest.raises(ValueError, match="read-only"):
+        solver.posture[0] = 1.0
+
+
 def test_solve_pose_rejects_bad_inputs() -> None:
     with pytest.raises(InvalidParameterError, match=r"target_pose\.R"):
         solve_pose(CHAIN, SE3(np.ones((3, 3)), np.zeros(3)))
@@ -215,3 +226,48 @@ def test_result_is_a_frozen_record() -> None:
     r = ResolvedRateSolver(CHAIN).solve(PANDA_Q_HOME, np.zeros(6), DT)
     with pytest.raises(dataclasses.FrozenInstanceError):
         r.velocity_scale = 2.0  # type: ignore[misc]
+
+
+def test_result_record_has_every_field() -> None:
+    r = ResolvedRateSolver(CHAIN, CAM).solve(PANDA_Q_HOME + 0.05, np.ones(6) * 0.1, DT)
+    assert set(vars(r)) == {f.name for f in dataclasses.fields(ResolvedRateResult)}
+    assert dataclasses.replace(r) == r  # a regular dataclass instance
+
+
+def test_solve_with_a_precomputed_jacobian_is_solve() -> None:
+    solver = ResolvedRateSolver(CHAIN, CAM, ResolvedRateConfig(position_margin=0.05))
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        q = rng.uniform(CHAIN.q_min + 0.05, CHAIN.q_max - 0.05)
+        tw = rng.normal(size=6)
+        pose, J = solver.tool_kinematics(q)
+        np.testing.assert_array_equal(J, geometric_jacobian(CHAIN, q, CAM))
+        np.testing.assert_array_equal(pose.matrix(), forward_kinematics(CHAIN, q, CAM).matrix())
+        a, b = solver.solve(q, tw, DT), solver.solve_with_jacobian(q, tw, DT, J)
+        for f in dataclasses.fields(ResolvedRateResult):
+            np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name))
+
+
+def test_single_svd_matches_numpy() -> None:
+    J = geometric_jacobian(CHAIN, PANDA_Q_HOME)
+    for k in (7, 5, 2):
+        U, S, Vt = svd_reduced(J[:, :k])
+        Sn = np.linalg.svd(J[:, :k], compute_uv=False)
+        np.testing.assert_allclose(S, Sn, rtol=1e-14)
+        np.testing.assert_allclose((U * S) @ Vt, J[:, :k], atol=1e-14)
+
+
+def test_scara_chain_with_a_prismatic_lift_tracks_twists_in_its_span() -> None:
+    # 4 DOF (lift + 3 yaw joints): it can realise [vx, vy, vz, 0, 0, wz] exactly; the lift speed is the z rate
+    chain = scara_chain(ScaraGeometry())
+    solver = ResolvedRateSolver(chain, config=ResolvedRateConfig(posture_gain=0.0))
+    q = np.array([0.5, 0.3, 1.1, 0.2])
+    twist = np.array([0.02, -0.03, 0.05, 0.0, 0.0, 0.1])
+    r = solver.solve(q, twist, DT)
+    np.testing.assert_allclose(r.twist_achieved, twist, atol=1e-9)
+    assert r.qdot[0] == pytest.approx(0.05)  # m/s
+    assert r.near_singular  # fewer than 6 joints: sigma_min is reported as 0
+    # the lift stops at its upper limit (0.85 m): moving up is blocked, the task is only partly achieved
+    q_top = np.array([0.85, 0.3, 1.1, 0.2])
+    r = solver.solve(q_top, twist, DT)
+    assert r.qdot[0] <= 1e-15 and 0 in r.saturated_joints

@@ -1,4 +1,4 @@
-"""The Franka Emika Panda (7-DOF, kinematically redundant) as a modified-DH chain.
+"""The Franka Emika Panda (7-DOF, kinematically redundant) as a modified-DH :class:`KinematicChain` (all revolute).
 
 Parameters from Franka's published robot-and-interface specification ("Denavit-Hartenberg parameters",
 Craig/modified convention, frames 1..7 plus the flange ``F`` with ``d = 0.107 m``). Joint position and velocity
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_servo.geometry.se3 import SE3
-from harvest_servo.robots.dh import DHChain
+from harvest_servo.robots.chain import JointType, KinematicChain
 
 # Modified DH rows i = 1..7: (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]); theta_i = q_i.
 PANDA_A = np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088])
@@ -32,12 +32,12 @@ PANDA_QDOT_MAX = np.array([2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.610
 PANDA_Q_HOME = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 
 
-def panda(base: SE3 | None = None) -> DHChain:
+def panda(base: SE3 | None = None) -> KinematicChain:
     """The Panda chain (modified DH, flange offset 0.107 m), with its datasheet limits and home posture.
 
     ``base`` is the pose of the robot's base (link-0) frame in the world frame (identity by default).
     """
-    return DHChain(
+    return KinematicChain(
         a=PANDA_A.copy(),
         d=PANDA_D.copy(),
         alpha=PANDA_ALPHA.copy(),
@@ -49,4 +49,6 @@ def panda(base: SE3 | None = None) -> DHChain:
         flange=SE3(np.eye(3), np.array([0.0, 0.0, PANDA_FLANGE_D])),
         base=SE3.identity() if base is None else base,
         name="franka_panda",
+        joint_types=(JointType.REVOLUTE,) * 7,
+        joint_names=tuple(f"panda_joint{i}" for i in range(1, 8)),
     )

@@ -4,8 +4,8 @@ Conventions
 -----------
 * The desired tool twist is a 6-vector ``[v; w]`` (linear first) EXPRESSED IN THE BASE FRAME: ``v`` (m/s) is
   the velocity of the tool-frame origin, ``w`` (rad/s) the angular velocity of the tool frame. This matches
-  :func:`harvest_servo.robots.dh.geometric_jacobian`.
-* Joint rates ``qdot`` in rad/s; the controller period ``dt`` in s.
+  :func:`harvest_servo.robots.chain.geometric_jacobian`.
+* Joint rates ``qdot`` in rad/s (m/s for prismatic joints); the controller period ``dt`` in s.
 
 Method (one call of :meth:`ResolvedRateSolver.solve`)
 -----------------------------------------------------
@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.linalg.lapack import dgesdd as _dgesdd
 
 from harvest_servo.errors import (
     InvalidGainError,
@@ -42,7 +43,7 @@ from harvest_servo.errors import (
 )
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import log_so3
-from harvest_servo.robots.dh import DHChain, forward_kinematics, geometric_jacobian
+from harvest_servo.robots.chain import KinematicChain, ToolConstants
 
 
 def damping_factor(sigma_min: float, damping_max: float, threshold: float) -> float:
@@ -56,6 +57,25 @@ def damping_factor(sigma_min: float, damping_max: float, threshold: float) -> fl
     return damping_max * math.sqrt(max(0.0, 1.0 - r * r))
 
 
+def svd_reduced(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Reduced SVD ``J = U diag(S) Vt`` of a non-empty ``J`` (m x k): LAPACK ``dgesdd`` called directly (the
+    ``numpy.linalg.svd`` wrapper costs more than the decomposition of a 6 x 7 matrix), ``numpy`` as fallback."""
+    u, s, vt, info = _dgesdd(J, 1, 0)  # compute_uv=1, full_matrices=0 (positional: f2py keywords are slow)
+    if info != 0:
+        u, s, vt = np.linalg.svd(J, full_matrices=False)
+    return u, s, vt
+
+
+def _damped_pinv(U: np.ndarray, S: np.ndarray, Vt: np.ndarray, lam: float) -> np.ndarray:
+    """``V diag(s_i / (s_i^2 + lambda^2)) U^T`` (a zero weight where ``s_i^2 + lambda^2`` underflows)."""
+    denom = S * S + lam * lam
+    if float(denom[-1]) > 1e-300:  # S is sorted: the last denominator is the smallest
+        inv = S / denom
+    else:
+        inv = np.divide(S, denom, out=np.zeros_like(S), where=denom > 1e-300)
+    return (Vt.T * inv) @ U.T
+
+
 def dls_pseudoinverse(J: np.ndarray, damping_max: float, threshold: float
                       ) -> tuple[np.ndarray, float, float, np.ndarray]:
     """Damped pseudo-inverse of ``J`` (m x k) with adaptive damping.
@@ -67,12 +87,10 @@ def dls_pseudoinverse(J: np.ndarray, damping_max: float, threshold: float
     m, k = J.shape
     if k == 0:
         return np.zeros((0, m)), 0.0, damping_max, np.zeros(0)
-    U, S, Vt = np.linalg.svd(J, full_matrices=False)
+    U, S, Vt = svd_reduced(J)
     s_min = float(S[-1])
     lam = damping_factor(s_min, damping_max, threshold)
-    denom = S * S + lam * lam
-    inv = np.divide(S, denom, out=np.zeros_like(S), where=denom > 1e-300)
-    return (Vt.T * inv) @ U.T, s_min, lam, S
+    return _damped_pinv(U, S, Vt, lam), s_min, lam, S
 
 
 NULL_PROJECTORS = ("dls", "exact")
@@ -168,63 +186,217 @@ class ResolvedRateResult:
         """``twist_desired - twist_achieved`` (base frame)."""
         return self.twist_desired - self.twist_achieved
 
+    @classmethod
+    def _make(cls, qdot: np.ndarray, qdot_null: np.ndarray, twist_desired: np.ndarray, twist_achieved: np.ndarray,
+              velocity_scale: float, velocity_limited: bool, at_position_limit: bool,
+              saturated_joints: tuple[int, ...], near_singular: bool, manipulability: float, sigma_min: float,
+              damping: float) -> ResolvedRateResult:
+        """The record from positional fields, without the frozen-dataclass ``__init__`` (a few us on the arm tick:
+        it sets each field through ``object.__setattr__``); the fields are stored exactly as ``__init__`` would."""
+        r = object.__new__(cls)
+        r.__dict__.update(qdot=qdot, qdot_null=qdot_null, twist_desired=twist_desired, twist_achieved=twist_achieved,
+                          velocity_scale=velocity_scale, velocity_limited=velocity_limited,
+                          at_position_limit=at_position_limit, saturated_joints=saturated_joints,
+                          near_singular=near_singular, manipulability=manipulability, sigma_min=sigma_min,
+                          damping=damping)
+        return r
+
 
 class ResolvedRateSolver:
     """Resolved-rate (velocity) IK of ``chain`` for the tool frame ``tool`` (pose in the flange frame).
 
-    Stateless apart from its settings; :meth:`solve` is a pure function of ``(q, twist, dt)``.
+    Stateless apart from its settings, which are fixed at construction (``chain``, ``tool``, ``config`` and
+    ``posture`` are read-only); :meth:`solve` is a pure function of ``(q, twist, dt)``.
+
+    Implementation (the arm tick): one pass of the chain loop (:meth:`KinematicChain.frames`) gives the
+    Jacobian; ONE reduced SVD of it gives the singular values (``sigma_min``, manipulability) and the damped
+    pseudo-inverse of the unsaturated first pass; the per-joint bookkeeping (bounds, excess, clipping, velocity
+    scaling) runs on Python floats. Only when a joint has to be saturated are the reduced Jacobians decomposed
+    again (step 3 of the module doc). Every operation that feeds ``qdot`` is the one of the straightforward array
+    formulation (same operands, order and BLAS/LAPACK routines), so the results are identical to it bit for bit;
+    ``sigma_min`` and ``manipulability`` come from that single SVD (equal to rounding).
     """
 
-    def __init__(self, chain: DHChain, tool: SE3 | None = None, config: ResolvedRateConfig | None = None):
-        self.chain = chain
-        self.tool = SE3.identity() if tool is None else SE3.checked(tool.R, tool.t, name="tool")
-        self.config = ResolvedRateConfig() if config is None else config
-        if self.config.posture is None:
-            self.posture = chain.q_home.copy()
+    def __init__(self, chain: KinematicChain, tool: SE3 | None = None, config: ResolvedRateConfig | None = None):
+        self._chain = chain
+        self._tool = SE3.identity() if tool is None else SE3.checked(tool.R, tool.t, name="tool")
+        self._config = ResolvedRateConfig() if config is None else config
+        if self._config.posture is None:
+            posture = chain.q_home.copy()
         else:
-            self.posture = chain.check_limits(self.config.posture, "config.posture")
+            posture = chain.check_limits(self._config.posture, "config.posture").copy()
+        posture.setflags(write=False)
+        self._posture = posture
         span = chain.q_max - chain.q_min
-        if np.any(2.0 * self.config.position_margin >= span):
+        m = self._config.position_margin
+        if np.any(2.0 * m >= span):
             raise InvalidParameterError(
-                f"position_margin = {self.config.position_margin:g} rad is outside the valid range "
+                f"position_margin = {m:g} rad is outside the valid range "
                 f"[0, {0.5 * float(np.min(span)):g}) (half the narrowest joint range)"
             )
+        # constants of the hot path
+        self._tool_c = chain.tool_constants(self._tool)
+        self._lo_lim = chain.q_min + m
+        self._hi_lim = chain.q_max - m
+        self._lo_lim_l = self._lo_lim.tolist()
+        self._hi_lim_l = self._hi_lim.tolist()
+        self._qdot_max_l = chain.qdot_max.tolist()
+        self._eye = np.eye(chain.n)
+
+    @property
+    def chain(self) -> KinematicChain:
+        """The arm."""
+        return self._chain
+
+    @property
+    def tool(self) -> SE3:
+        """Pose of the controlled tool frame in the flange frame."""
+        return self._tool
+
+    @property
+    def config(self) -> ResolvedRateConfig:
+        """The solver settings."""
+        return self._config
+
+    @property
+    def posture(self) -> np.ndarray:
+        """Null-space posture target (rad / m), read-only."""
+        return self._posture
 
     def position_bounds(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Joint-rate bounds ``(lo, hi)`` (rad/s) keeping ``q + qdot dt`` inside the margin-shrunk limits.
 
         Always ``lo <= 0 <= hi``: a joint inside the margin (or beyond a limit) may only move back.
         """
-        m = self.config.position_margin
-        lo = np.minimum(0.0, (self.chain.q_min + m - q) / dt)
-        hi = np.maximum(0.0, (self.chain.q_max - m - q) / dt)
+        lo = np.minimum(0.0, (self._lo_lim - q) / dt)
+        hi = np.maximum(0.0, (self._hi_lim - q) / dt)
         return lo, hi
+
+    @property
+    def tool_constants(self) -> ToolConstants:
+        """The tool frame prepared for the chain loop (:meth:`KinematicChain.tool_constants`)."""
+        return self._tool_c
+
+    def tool_kinematics(self, q: object) -> tuple[SE3, np.ndarray]:
+        """Pose of the tool frame in the base frame and the tool Jacobian (6 x n, base frame) at ``q``."""
+        return self._chain.kinematics(q, self._tool_c)
 
     def solve(self, q: object, twist: object, dt: float) -> ResolvedRateResult:
         """Joint rates realising the base-frame tool twist ``[v; w]`` over the period ``dt`` (s)."""
-        chain, cfg = self.chain, self.config
-        qq = chain.validate_q(q)
-        xd = require_finite_array("twist", twist, (6,))
-        if np.any(np.abs(xd) > MAX_TWIST):
-            i = int(np.argmax(np.abs(xd)))
-            raise InvalidParameterError(
-                f"twist[{i}] = {xd[i]:g} is outside the valid range [-{MAX_TWIST:g}, {MAX_TWIST:g}] (m/s or rad/s)"
-            )
-        dt = require_positive("dt", dt)
-        n = chain.n
-        J = geometric_jacobian(chain, qq, self.tool)
-        S_full = np.linalg.svd(J, compute_uv=False)
-        sigma_min_full = float(S_full[-1]) if S_full.size >= 6 else 0.0
-        z = cfg.posture_gain * (self.posture - qq)
-        lo, hi = self.position_bounds(qq, dt)
+        chain = self._chain
+        qq, qs = chain.validate_q_floats(q)
+        return self._solve(qq, qs, twist, dt, chain.jacobian_from_frames(chain.frames(qs), self._tool_c))
 
+    def solve_with_jacobian(self, q: object, twist: object, dt: float, jacobian: np.ndarray) -> ResolvedRateResult:
+        """:meth:`solve` with the tool Jacobian at ``q`` already computed by the caller.
+
+        ``jacobian`` must be ``geometric_jacobian(chain, q, tool)`` (6 x n, base frame; e.g. from
+        :meth:`tool_kinematics` or :meth:`KinematicChain.jacobian_from_frames` with :attr:`tool_constants`); it is
+        not recomputed or checked. This lets a caller that also needs the tool pose run the chain loop once.
+        """
+        qq, qs = self._chain.validate_q_floats(q)
+        return self._solve(qq, qs, twist, dt, jacobian)
+
+    def _twist(self, twist: object) -> np.ndarray:
+        xd = np.asarray(twist, dtype=float)
+        if xd.shape == (6,):
+            xl = xd.tolist()
+            if all(map(math.isfinite, xl)) and max(map(abs, xl)) <= MAX_TWIST:
+                return xd
+        xd = require_finite_array("twist", twist, (6,))
+        i = int(np.argmax(np.abs(xd)))
+        raise InvalidParameterError(
+            f"twist[{i}] = {xd[i]:g} is outside the valid range [-{MAX_TWIST:g}, {MAX_TWIST:g}] (m/s or rad/s)"
+        )
+
+    def _solve(self, qq: np.ndarray, qs: list[float], twist: object, dt: float, J: np.ndarray
+               ) -> ResolvedRateResult:
+        cfg = self._config
+        xd = self._twist(twist)
+        if not (type(dt) is float and 0.0 < dt < math.inf):
+            dt = require_positive("dt", dt)
+        U, S, Vt = svd_reduced(J)
+        Sl = S.tolist()
+        s_min = Sl[-1]
+        sigma_min_full = s_min if len(Sl) >= 6 else 0.0
+        z = self._posture - qq
+        if cfg.posture_gain != 1.0:  # (1.0 * x is x: the multiply is skipped for the default gain)
+            z = cfg.posture_gain * z
+
+        # first pass, no joint saturated: the full Jacobian and its SVD (the weights s / (s^2 + lambda^2) as in
+        # _damped_pinv, on floats)
+        lam = damping_factor(s_min, cfg.damping_max, cfg.singular_threshold)
+        l2 = lam * lam
+        inv = np.array([x / (x * x + l2) if x * x + l2 > 1e-300 else 0.0 for x in Sl], float)
+        J_pinv = np.dot(Vt.T * inv, U.T)
+        if cfg.null_projector == "dls":
+            N = self._eye - np.dot(J_pinv, J)
+        else:
+            N = null_projector(J, J_pinv, cfg.null_projector)
+        qdot_null = np.dot(N, z)
+        qdot = np.dot(J_pinv, xd) + qdot_null
+
+        # position-derived bounds (position_bounds on floats), whether any joint exceeds them by more than tol and,
+        # for the common case that none needs saturating, the clipped rates and max_i |qdot_i| / qdot_max_i
+        qdm = self._qdot_max_l
+        tol = 1e-12 / dt
+        lo_l: list[float] = []
+        hi_l: list[float] = []
+        qc: list[float] = []
+        ratio = 0.0
+        over = False
+        for x, qi, bl, bh, m in zip(qdot.tolist(), qs, self._lo_lim_l, self._hi_lim_l, qdm, strict=True):
+            lo = (bl - qi) / dt
+            lo = lo if lo < 0.0 else 0.0
+            hi = (bh - qi) / dt
+            hi = hi if hi > 0.0 else 0.0
+            lo_l.append(lo)
+            hi_l.append(hi)
+            if x - hi > tol or lo - x > tol:
+                over = True
+            x = lo if x < lo else (hi if x > hi else x)
+            qc.append(x)
+            r = abs(x) / m
+            if r > ratio:
+                ratio = r
+        saturated: tuple[int, ...] = ()
+        if over:
+            # the worst joint is the one of largest excess / qdot_max; it is saturated if its excess exceeds tol
+            lo_a, hi_a = np.array(lo_l, float), np.array(hi_l, float)
+            excess = np.maximum(qdot - hi_a, lo_a - qdot)
+            worst = int(np.argmax(excess / self._chain.qdot_max))
+            if excess[worst] > tol:
+                qd, lam, saturated = self._saturate(J, xd, z, lo_a, hi_a, tol, worst, qdot, lam)
+                qc = [lo if x < lo else (hi if x > hi else x) for x, lo, hi in zip(qd, lo_l, hi_l, strict=True)]
+                ratio = max([abs(x) / m for x, m in zip(qc, qdm, strict=True)])
+
+        # uniform velocity scaling (direction preserving)
+        if ratio <= 1.0:
+            scale = 1.0
+            qdot = np.array(qc, float)  # ratio <= 1 implies |qdot_i| <= qdot_max_i: nothing to clip
+        else:
+            scale = 1.0 / ratio
+            # guard the last ulp so the command is strictly inside the velocity box
+            qdot = np.array([min(max(x * scale, -m), m) for x, m in zip(qc, qdm, strict=True)], float)
+        return ResolvedRateResult._make(
+            qdot, qdot_null, xd.copy(), np.dot(J, qdot), scale, scale < 1.0, bool(saturated), saturated,
+            sigma_min_full < cfg.singular_threshold, math.prod(Sl), sigma_min_full, lam,
+        )
+
+    def _saturate(self, J: np.ndarray, xd: np.ndarray, z: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float,
+                  worst: int, qdot: np.ndarray, lam: float) -> tuple[list[float], float, tuple[int, ...]]:
+        """Saturation in the null space (module doc, step 3) after the first pass found joint ``worst`` over its
+        bound: fix the worst violating joint at its bound, re-solve the task with the remaining joints, repeat.
+
+        Returns the joint rates (before the final clip), the damping of the last solve and the saturated joints.
+        """
+        cfg, qdot_max = self._config, self._chain.qdot_max
+        n = J.shape[1]
         sat = np.zeros(n, dtype=bool)
         qdot_sat = np.zeros(n)
-        qdot_null = np.zeros(n)
-        lam = 0.0
-        tol = 1e-12 / dt
-        qdot = np.zeros(n)
-        for _ in range(n + 1):
+        sat[worst] = True
+        qdot_sat[worst] = min(max(qdot[worst], lo[worst]), hi[worst])
+        for _ in range(n):
             free = ~sat
             if not np.any(free):
                 qdot = qdot_sat.copy()
@@ -234,38 +406,16 @@ class ResolvedRateSolver:
             residual = xd - J[:, sat] @ qdot_sat[sat]
             Nf = null_projector(Jf, Jf_pinv, cfg.null_projector)
             null_f = Nf @ z[free]
-            if not np.any(sat):
-                qdot_null = null_f.copy()
             qdot = qdot_sat.copy()
             qdot[free] = Jf_pinv @ residual + null_f
             excess = np.maximum(qdot - hi, lo - qdot)
             excess[sat] = 0.0
-            worst = int(np.argmax(excess / chain.qdot_max))
+            worst = int(np.argmax(excess / qdot_max))
             if excess[worst] <= tol:
                 break
             sat[worst] = True
             qdot_sat[worst] = min(max(qdot[worst], lo[worst]), hi[worst])
-        qdot = np.clip(qdot, lo, hi)
-
-        ratio = np.max(np.abs(qdot) / chain.qdot_max)
-        scale = 1.0 if ratio <= 1.0 else float(1.0 / ratio)
-        qdot = qdot * scale
-        # guard the last ulp so the command is strictly inside the velocity box
-        qdot = np.clip(qdot, -chain.qdot_max, chain.qdot_max)
-        return ResolvedRateResult(
-            qdot=qdot,
-            qdot_null=qdot_null,
-            twist_desired=xd.copy(),
-            twist_achieved=J @ qdot,
-            velocity_scale=scale,
-            velocity_limited=scale < 1.0,
-            at_position_limit=bool(np.any(sat)),
-            saturated_joints=tuple(int(i) for i in np.nonzero(sat)[0]),
-            near_singular=sigma_min_full < cfg.singular_threshold,
-            manipulability=float(np.prod(S_full)),
-            sigma_min=sigma_min_full,
-            damping=lam,
-        )
+        return qdot.tolist(), lam, tuple(int(i) for i in np.nonzero(sat)[0])
 
 
 @dataclass(frozen=True)
@@ -293,7 +443,7 @@ def pose_error(current: SE3, target: SE3) -> np.ndarray:
 
 
 def solve_pose(
-    chain: DHChain,
+    chain: KinematicChain,
     target_pose: SE3,
     q0: object | None = None,
     tool: SE3 | None = None,
@@ -340,7 +490,7 @@ def solve_pose(
     finisher = ResolvedRateSolver(chain, tool, replace(cfg, posture_gain=0.0))
 
     def errors(q: np.ndarray) -> tuple[np.ndarray, float, float]:
-        e = pose_error(forward_kinematics(chain, q, solver.tool), target)
+        e = pose_error(chain.tool_pose(chain.frames(q.tolist()), solver.tool_constants), target)
         return e, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
 
     rng = np.random.default_rng(seed)

@@ -7,15 +7,20 @@ Frames and conventions
 Base {B}: the bottom of the lift, z up, +y towards the plant row (the approach direction of (3)), x along the
 row. Joint vector ``q = [d (m), q1, q2, q3 (rad)]``. Standard DH rows ``(theta, d, a, alpha)``::
 
-    1: (0,  d,  0,  0)      prismatic lift
-    2: (q1, 0,  l1, 0)      shoulder
-    3: (q2, 0,  l2, 0)      elbow
-    4: (q3, 0,  l3, 0)      wrist; frame-4 x-axis = gripper approach
+    1: (0,  d + tool_height,  0,  0)      prismatic lift (d_row = tool_height_m, the joint adds d)
+    2: (q1, 0,  l1, 0)                    shoulder
+    3: (q2, 0,  l2, 0)                    elbow
+    4: (q3, 0,  l3, 0)                    wrist; frame-4 x-axis = gripper approach
 
-followed by a fixed tool rotation giving the gripper frame {X}: ``x_X = z_4`` (up), ``y_X = -y_4``,
-``z_X = x_4`` (approach). At the nominal heading ``phi = q1 + q2 + q3 = pi/2`` this is ``y_X = x_B`` and
-``z_X = y_B``. The FK position is the gripper reference point (the grasp centre between the jaws) at height
-``d + tool_height_m``.
+followed by a fixed tool rotation (the chain's flange) giving the gripper frame {X}: ``x_X = z_4`` (up),
+``y_X = -y_4``, ``z_X = x_4`` (approach). At the nominal heading ``phi = q1 + q2 + q3 = pi/2`` this is
+``y_X = x_B`` and ``z_X = y_B``. The FK position is the gripper reference point (the grasp centre between the
+jaws) at height ``d + tool_height_m``.
+
+:func:`scara_chain` is this table as a :class:`~harvest_servo.robots.chain.KinematicChain` (one prismatic and
+three revolute joints): it DEFINES the forward kinematics and the Jacobian. :func:`forward_kinematics` is its
+closed form (an optimisation for the tomato world's hot path, tested equal to the chain) and
+:func:`inverse_kinematics` the closed-form inverse.
 
 Dislocation sources (the seed's Sect. I/V "low hardware precision") are one record,
 :class:`DislocationSources`: servo dead band (commands smaller than the resolution do not move a joint),
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -39,6 +45,8 @@ from harvest_servo.errors import (
     require_positive,
     require_range,
 )
+from harvest_servo.geometry.se3 import SE3
+from harvest_servo.robots.chain import JointType, KinematicChain
 
 _DEG = math.pi / 180.0
 
@@ -91,44 +99,49 @@ class GripperPose(NamedTuple):
     R: np.ndarray
 
 
+#: Gripper frame {X} in frame 4 (columns: x_X = z_4, y_X = -y_4, z_X = x_4).
 _R_TOOL = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 
 
-def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
-    """Standard DH homogeneous transform ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``."""
-    ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
-    return np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
-                     [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]])
+@lru_cache(maxsize=64)
+def scara_chain(geom: ScaraGeometry) -> KinematicChain:
+    """The Fig. 2 arm as a kinematic chain (standard DH, module doc): base {B} = link frame 0, flange = {X}.
 
-
-def dh_table(geom: ScaraGeometry, q: np.ndarray) -> np.ndarray:
-    """Rows ``(theta, d, a, alpha)`` of the Fig. 2 chain for joint vector ``q``."""
-    d, q1, q2, q3 = (float(x) for x in q)
+    Joint limits are the geometry's (``lower``/``upper``); joint speeds are not modelled (``qdot_max = inf``).
+    Cached per geometry (``ScaraGeometry`` is frozen).
+    """
     l1, l2, l3 = geom.link_lengths_m
-    return np.array([[0.0, d + geom.tool_height_m, 0.0, 0.0], [q1, 0.0, l1, 0.0], [q2, 0.0, l2, 0.0],
-                     [q3, 0.0, l3, 0.0]])
-
-
-def forward_kinematics_dh(geom: ScaraGeometry, q: np.ndarray) -> np.ndarray:
-    """Homogeneous transform of the gripper frame {X} in {B} by chaining the DH rows (reference version)."""
-    T = np.eye(4)
-    for row in dh_table(geom, q):
-        T = T @ dh_transform(*row)
-    out = T.copy()
-    out[:3, :3] = T[:3, :3] @ _R_TOOL
-    return out
+    return KinematicChain(
+        a=np.array([0.0, l1, l2, l3]),
+        d=np.array([geom.tool_height_m, 0.0, 0.0, 0.0]),
+        alpha=np.zeros(4),
+        q_min=geom.lower,
+        q_max=geom.upper,
+        qdot_max=np.full(4, math.inf),
+        convention="standard",
+        flange=SE3(_R_TOOL.copy(), np.zeros(3)),
+        name="wang_scara",
+        joint_types=(JointType.PRISMATIC, JointType.REVOLUTE, JointType.REVOLUTE, JointType.REVOLUTE),
+        joint_names=("lift", "shoulder", "elbow", "wrist"),
+    )
 
 
 def forward_kinematics(geom: ScaraGeometry, q: np.ndarray) -> GripperPose:
-    """Closed-form FK (identical to :func:`forward_kinematics_dh`, faster)."""
+    """Gripper pose at ``q``: the closed form of ``scara_chain(geom)``'s forward kinematics (equal to it to
+    rounding, tested; the chain is the definition, this is the fast path of the tomato world).
+
+    ``position = (sum_k l_k cos(a_k), sum_k l_k sin(a_k), d + tool_height)`` with ``a_1 = q1``, ``a_2 = q1 + q2``,
+    ``a_3 = q1 + q2 + q3`` (the heading); ``R = RotZ(a_3) R_tool`` written out.
+    """
     d, q1, q2, q3 = (float(x) for x in q)
     l1, l2, l3 = geom.link_lengths_m
     a1, a2, a3 = q1, q1 + q2, q1 + q2 + q3
     x = l1 * math.cos(a1) + l2 * math.cos(a2) + l3 * math.cos(a3)
     y = l1 * math.sin(a1) + l2 * math.sin(a2) + l3 * math.sin(a3)
     c, s = math.cos(a3), math.sin(a3)
-    R4 = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return GripperPose(np.array([x, y, d + geom.tool_height_m]), a3, R4 @ _R_TOOL)
+    # RotZ(a3) @ _R_TOOL; "s + 0.0" gives the +0 the matrix product gives at a3 = -0
+    R = np.array([[0.0, s + 0.0, c], [0.0, -c, s + 0.0], [1.0, 0.0, 0.0]])
+    return GripperPose(np.array([x, y, d + geom.tool_height_m]), a3, R)
 
 
 def _wrap(a: float) -> float:
@@ -190,20 +203,13 @@ def is_reachable(geom: ScaraGeometry, position: np.ndarray) -> bool:
 
 
 def jacobian(geom: ScaraGeometry, q: np.ndarray) -> np.ndarray:
-    """4x4 Jacobian of ``[x, y, z, heading]`` with respect to ``q``."""
-    _, q1, q2, q3 = (float(x) for x in q)
-    l1, l2, l3 = geom.link_lengths_m
-    a1, a2, a3 = q1, q1 + q2, q1 + q2 + q3
-    J = np.zeros((4, 4))
-    J[2, 0] = 1.0
-    J[0, 1] = -l1 * math.sin(a1) - l2 * math.sin(a2) - l3 * math.sin(a3)
-    J[1, 1] = l1 * math.cos(a1) + l2 * math.cos(a2) + l3 * math.cos(a3)
-    J[0, 2] = -l2 * math.sin(a2) - l3 * math.sin(a3)
-    J[1, 2] = l2 * math.cos(a2) + l3 * math.cos(a3)
-    J[0, 3] = -l3 * math.sin(a3)
-    J[1, 3] = l3 * math.cos(a3)
-    J[3, 1:] = 1.0
-    return J
+    """4x4 Jacobian of ``[x, y, z, heading]`` (base frame; m or rad per unit joint rate) with respect to ``q``.
+
+    Rows 0, 1, 2 and 5 (linear velocity and yaw rate) of the geometric Jacobian of :func:`scara_chain`: the
+    prismatic lift column is ``[0, 0, 1, 0]``, every revolute axis is the base z axis.
+    """
+    J = scara_chain(geom).geometric_jacobian(require_finite_array("q", q, (4,)))
+    return J[[0, 1, 2, 5]]
 
 
 @dataclass(frozen=True)

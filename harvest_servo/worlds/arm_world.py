@@ -13,6 +13,7 @@ frame, the flange by default) expressed in the camera frame, ``x_cam = R_e x_ee 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,8 +21,16 @@ import numpy as np
 
 from harvest_servo.errors import InvalidParameterError, require_finite_array, require_positive
 from harvest_servo.geometry.se3 import SE3, inverse_twist_transform, twist_transform
-from harvest_servo.robots.dh import DHChain, forward_kinematics
+from harvest_servo.robots.chain import ChainFrames, KinematicChain
 from harvest_servo.robots.resolved_rate import ResolvedRateResult, ResolvedRateSolver, solve_pose
+
+
+def _vec3(name: str, x: object) -> np.ndarray:
+    """``x`` as a finite float 3-vector (fast path of ``require_finite_array``, same errors)."""
+    a = np.asarray(x, dtype=float)
+    if a.shape == (3,) and all(map(math.isfinite, a.tolist())):
+        return a
+    return require_finite_array(name, x, (3,))
 
 
 @dataclass(frozen=True)
@@ -59,6 +68,19 @@ class ArmStepInfo:
         """Euclidean norm of ``twist_error_c`` (mixed m/s and rad/s)."""
         return float(np.linalg.norm(self.twist_error_c))
 
+    @classmethod
+    def _make(cls, q: np.ndarray, qdot: np.ndarray, twist_desired_c: np.ndarray, twist_achieved_c: np.ndarray,
+              twist_error_c: np.ndarray, velocity_limited: bool, at_position_limit: bool, near_singular: bool,
+              clamped: bool, manipulability: float, solver: ResolvedRateResult) -> ArmStepInfo:
+        """The record from positional fields without the frozen-dataclass ``__init__`` (which sets each field
+        through ``object.__setattr__``: microseconds on every arm step); stored exactly as ``__init__`` would."""
+        r = object.__new__(cls)
+        r.__dict__.update(q=q, qdot=qdot, twist_desired_c=twist_desired_c, twist_achieved_c=twist_achieved_c,
+                          twist_error_c=twist_error_c, velocity_limited=velocity_limited,
+                          at_position_limit=at_position_limit, near_singular=near_singular, clamped=clamped,
+                          manipulability=manipulability, solver=solver)
+        return r
+
 
 class ArmCameraWorld:
     """Eye-in-hand camera on a serial arm, driven by camera-frame twists (kinematic, joint-velocity control).
@@ -72,21 +94,38 @@ class ArmCameraWorld:
             Defaults to a solver of the flange frame with default settings.
     """
 
-    def __init__(self, chain: DHChain, q0: object, cam_in_flange: SE3, dt: float,
+    def __init__(self, chain: KinematicChain, q0: object, cam_in_flange: SE3, dt: float,
                  solver: ResolvedRateSolver | None = None):
         self.chain = chain
-        self._q = chain.check_limits(q0, "q0").copy()
+        self._set_q(chain.check_limits(q0, "q0"))
         self.cam_in_flange = SE3.checked(cam_in_flange.R, cam_in_flange.t, name="cam_in_flange")
         self.dt = require_positive("dt", dt)
         self.solver = ResolvedRateSolver(chain) if solver is None else solver
         if self.solver.chain is not chain:
-            raise InvalidParameterError("solver.chain must be the world's chain (the same DHChain object)")
+            raise InvalidParameterError("solver.chain must be the world's chain (the same KinematicChain object)")
         # (R_e, t_e) of eq. (8): end-effector (solver tool) frame expressed in the camera frame. Constant.
         ee_in_cam = self.cam_in_flange.inverse().compose(self.solver.tool)
         self.ee_in_cam = ee_in_cam
         self._W = twist_transform(ee_in_cam.R, ee_in_cam.t)  # ee twist -> camera twist
         self._W_inv = inverse_twist_transform(ee_in_cam.R, ee_in_cam.t)  # camera twist -> ee twist
+        # the camera and end-effector frames prepared for the chain loop, and the frames at the current q
+        self._cam_c = chain.tool_constants(self.cam_in_flange, "cam_in_flange")
+        self._ee_c = self.solver.tool_constants
+        self._fr: ChainFrames | None = None
+        self._q_min_l = chain.q_min.tolist()
+        self._q_max_l = chain.q_max.tolist()
         self.time = 0.0
+
+    def _set_q(self, q: np.ndarray) -> None:
+        self._q = np.array(q, dtype=float)
+        self._q_l: list[float] = self._q.tolist()
+        self._fr = None
+
+    def _frames(self) -> ChainFrames:
+        """The chain frames at the current ``q`` (one chain pass per configuration)."""
+        if self._fr is None:
+            self._fr = self.chain.frames(self._q_l)
+        return self._fr
 
     @property
     def q(self) -> np.ndarray:
@@ -95,15 +134,15 @@ class ArmCameraWorld:
 
     def set_q(self, q: object) -> None:
         """Teleport the arm to ``q`` (rad, inside the limits)."""
-        self._q = self.chain.check_limits(q, "q").copy()
+        self._set_q(self.chain.check_limits(q, "q"))
 
     def camera_pose(self) -> SE3:
         """SE3 of the camera frame in the base frame (``x_base = R x_cam + t``)."""
-        return forward_kinematics(self.chain, self._q, self.cam_in_flange)
+        return self.chain.tool_pose(self._frames(), self._cam_c)
 
     def flange_pose(self) -> SE3:
         """SE3 of the flange frame in the base frame."""
-        return forward_kinematics(self.chain, self._q)
+        return self.chain.tool_pose(self._frames())
 
     def apply_camera_twist(self, v_c: object, w_c: object, dt: float | None = None) -> ArmStepInfo:
         """Drive the camera with the camera-frame twist ``[v_c; w_c]`` for ``dt`` s (default ``self.dt``).
@@ -111,38 +150,38 @@ class ArmCameraWorld:
         ``[v_ee; w_ee] = (8)^-1 [v_c; w_c]`` (end-effector body twist), rotated into the base frame, solved for
         ``qdot`` by the resolved-rate solver and integrated as ``q <- q + qdot dt``. The arm is joint-velocity
         controlled with ``qdot`` held over the step (zero-order hold), so this joint-space update is exact.
+        One pass of the chain loop gives both the end-effector orientation and the Jacobian the solver needs.
         """
-        v = require_finite_array("v_c", v_c, (3,))
-        w = require_finite_array("w_c", w_c, (3,))
+        v = _vec3("v_c", v_c)
+        w = _vec3("w_c", w_c)
         h = self.dt if dt is None else require_positive("dt", dt)
         xi_c = np.concatenate([v, w])
         xi_ee = self._W_inv @ xi_c
-        R_b_ee = forward_kinematics(self.chain, self._q, self.solver.tool).R
-        xi_base = np.concatenate([R_b_ee @ xi_ee[:3], R_b_ee @ xi_ee[3:]])
-        res = self.solver.solve(self._q, xi_base, h)
+        chain, fr = self.chain, self._frames()
+        R_b_ee = chain.tool_rotation(fr, self._ee_c)
+        # [R v; R w] as one batched product (the same matrix-vector kernel as R @ v, R @ w)
+        xi_base = np.matmul(R_b_ee, xi_ee.reshape(2, 3, 1)).reshape(6)
+        res = self.solver.solve_with_jacobian(self._q, xi_base, h, chain.jacobian_from_frames(fr, self._ee_c))
         ach_b = res.twist_achieved
-        ach_c = self._W @ np.concatenate([R_b_ee.T @ ach_b[:3], R_b_ee.T @ ach_b[3:]])
-        q_new = self._q + res.qdot * h
-        q_clamped = self.chain.clamp(q_new)
-        clamped = bool(np.any(np.abs(q_clamped - q_new) > 1e-12))
-        self._q = q_clamped
+        ach_c = self._W @ np.matmul(R_b_ee.T, ach_b.reshape(2, 3, 1)).reshape(6)
+        # q <- clip(q + qdot h, q_min, q_max), on floats; "clamped" if that moved a joint by more than 1e-12
+        q_l: list[float] = []
+        clamped = False
+        for x, y, lo, hi in zip(self._q_l, res.qdot.tolist(), self._q_min_l, self._q_max_l, strict=True):
+            x = x + y * h
+            c = lo if x < lo else (hi if x > hi else x)
+            if c != x and abs(c - x) > 1e-12:
+                clamped = True
+            q_l.append(c)
+        self._q = np.array(q_l, float)
+        self._q_l = q_l
+        self._fr = None
         self.time += h
-        return ArmStepInfo(
-            q=self._q.copy(),
-            qdot=res.qdot,
-            twist_desired_c=xi_c,
-            twist_achieved_c=ach_c,
-            twist_error_c=xi_c - ach_c,
-            velocity_limited=res.velocity_limited,
-            at_position_limit=res.at_position_limit,
-            near_singular=res.near_singular,
-            clamped=clamped,
-            manipulability=res.manipulability,
-            solver=res,
-        )
+        return ArmStepInfo._make(self._q.copy(), res.qdot, xi_c, ach_c, xi_c - ach_c, res.velocity_limited,
+                                 res.at_position_limit, res.near_singular, clamped, res.manipulability, res)
 
 
-def place_arm_for_camera(chain: DHChain, cam_in_flange: SE3, desired_camera_pose: SE3,
+def place_arm_for_camera(chain: KinematicChain, cam_in_flange: SE3, desired_camera_pose: SE3,
                          q_seed: object | None = None, **ik_options: Any) -> np.ndarray:
     """Joint configuration (rad) putting the camera at ``desired_camera_pose`` (camera in the base frame).
 
