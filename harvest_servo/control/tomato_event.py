@@ -47,10 +47,10 @@ from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError,
 from harvest_servo.estimation.tomato_target import TargetIdentity, TomatoTargetEstimate
 from harvest_servo.perception.target_selection import EthDetection, SelectionStatus
 from harvest_servo.perception.tomato_detector import OccluderKind
-from harvest_servo.stages.records import Command, CommandKind, RobotState, Status
+from harvest_servo.stages.records import ByName, Command, CommandKind, RobotState, Status
 
 
-class EventPhase(IntEnum):
+class EventPhase(ByName, IntEnum):
     SELECT = 0
     STANDOFF = 1
     ITERATE = 2
@@ -58,20 +58,16 @@ class EventPhase(IntEnum):
     RETRIEVE = 4
     DONE = 5
 
-    def __str__(self) -> str:
-        return self.name
 
 
-class EventStatus(Enum):
+class EventStatus(ByName, Enum):
     HARVESTED = "harvested"
     FAILED = "failed"
     NO_TARGET = "no_target"
 
-    def __str__(self) -> str:
-        return self.name
 
 
-class FailureCause(Enum):
+class FailureCause(ByName, Enum):
     """Sect. V-D's four causes, plus "none" (harvested / no target) and "other"."""
 
     NONE = "none"
@@ -81,11 +77,9 @@ class FailureCause(Enum):
     HARDWARE = "hardware"  # D (servo resolution)
     OTHER = "other"
 
-    def __str__(self) -> str:
-        return self.name
 
 
-class EventEnd(Enum):
+class EventEnd(ByName, Enum):
     """What ended the event's state machine."""
 
     NO_TARGET = "no_target"  # Sect. IV-A: no ripe, confident fruit
@@ -103,11 +97,9 @@ class EventEnd(Enum):
     LEAF_GRIPPED = "leaf_gripped"
     MISSED = "missed"
 
-    def __str__(self) -> str:
-        return self.name
 
 
-class OtherReason(Enum):
+class OtherReason(ByName, Enum):
     """Why an event failed with cause ``OTHER``; the values are the keys of the campaign's ``other_reasons``
     (:attr:`EventOutcome.other_key` appends the fruit of a swap and the k of the iteration limit)."""
 
@@ -121,18 +113,14 @@ class OtherReason(Enum):
     STAGE_B_UNREACHABLE = "stage B unreachable"
     FRUIT_MISSED = "fruit not between the jaws at stage B"
 
-    def __str__(self) -> str:
-        return self.name
 
 
-class GraspOutcome(Enum):
+class GraspOutcome(ByName, Enum):
     GRASPED = "grasped"
     STEM_GRIPPED = "stem_gripped"
     LEAF_GRIPPED = "leaf_gripped"
     MISSED = "missed"
 
-    def __str__(self) -> str:
-        return self.name
 
 
 def grasp_outcome(jaws: GraspContact | None, target_id: int) -> GraspOutcome:

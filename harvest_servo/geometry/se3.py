@@ -212,7 +212,7 @@ def integrate_body_twist(R: np.ndarray, t: np.ndarray, v: np.ndarray, w: np.ndar
     dR[..., 2, 0] = b02 - Ap1
     dR[..., 2, 1] = b12 + Ap0
     pr = (p0 * r0 + p1 * r1) + p2 * r2
-    db = np.empty(p0.shape + (3,))
+    db = np.empty((*p0.shape, 3))
     db[..., 0] = (r0 + Bc * (p1 * r2 - p2 * r1)) + C * (p0 * pr - th2 * r0)
     db[..., 1] = (r1 + Bc * (p2 * r0 - p0 * r2)) + C * (p1 * pr - th2 * r1)
     db[..., 2] = (r2 + Bc * (p0 * r1 - p1 * r0)) + C * (p2 * pr - th2 * r2)

@@ -18,7 +18,7 @@ from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.twist import Twist
 
 
-class _ByName:
+class ByName:
     """Mix-in: ``str(status)`` is the member's name (``IntEnum`` would print the integer)."""
 
     name: str
@@ -27,7 +27,7 @@ class _ByName:
         return self.name
 
 
-class Phase(_ByName, IntEnum):
+class Phase(ByName, IntEnum):
     """Stage of a pick approach (Mehta 2016 Sect. 4: rotation control, then translation control)."""
 
     ROTATE = 0
@@ -35,7 +35,7 @@ class Phase(_ByName, IntEnum):
     REACHED = 2
 
 
-class Status(_ByName, IntEnum):
+class Status(ByName, IntEnum):
     """Why a command is what it is (controller and safety stage). Integer-valued so that batched runs can carry
     one per trial in an array; every member prints by name."""
 
@@ -50,7 +50,7 @@ class Status(_ByName, IntEnum):
     UNREACHABLE = 8  # a setpoint outside the workspace: the previous setpoint is held
 
 
-class EstimateStatus(_ByName, IntEnum):
+class EstimateStatus(ByName, IntEnum):
     """Quality of a fruit estimate."""
 
     VALID = 0
@@ -60,7 +60,7 @@ class EstimateStatus(_ByName, IntEnum):
     STALE = 4  # older than the timeout
 
 
-class FruitClass(_ByName, IntEnum):
+class FruitClass(ByName, IntEnum):
     """Detector class / ripeness."""
 
     FRUIT = 0  # any fruit (ideal projector, no ripeness information)

@@ -17,6 +17,7 @@ import numpy as np
 
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import require_range
+from harvest_servo.geometry.se3 import SE3
 from harvest_servo.perception.tomato_detector import TomatoFrame, unit_disc
 from harvest_servo.worlds.tomato_log import CameraRole
 from harvest_servo.worlds.tomato_rig import EIH_CAMERA, ETH_CAMERA
@@ -25,45 +26,50 @@ from harvest_servo.worlds.tomato_world import TomatoWorld
 
 
 @dataclass
-class EthDepthCamera:
-    """The eye-to-hand depth camera (intrinsics ``model``; ``n_samples`` silhouette samples per fruit)."""
+class _TomatoCamera:
+    """A triggered camera of the tomato world: the occlusion-aware views of the scene from its pose."""
 
-    model: PinholeCamera = ETH_CAMERA
+    model: PinholeCamera
     n_samples: int = 64
-    name: str = "eth"
+    name: str = "camera"
     period_s: float | None = None
     latency_s: float = 0.0
     _disc: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False)
+
+    role = CameraRole.ETH
 
     def __post_init__(self) -> None:
         require_range("n_samples", self.n_samples, 8, 4096)
         self._disc = unit_disc(int(self.n_samples))
 
+    def pose(self, world: TomatoWorld) -> SE3:
+        raise NotImplementedError
+
     def capture(self, world: TomatoWorld, t: float, rng: np.random.Generator) -> TomatoFrame:
-        views = render_views(world.scene, self.model, world.eth_pose, self._disc)
-        world.record_capture(CameraRole.ETH)
+        views = render_views(world.scene, self.model, self.pose(world), self._disc)
+        world.record_capture(self.role)
         return TomatoFrame(self.name, t, self.model, arrival_s=t + self.latency_s, views=views)
 
 
 @dataclass
-class EihCamera:
-    """The eye-in-hand 2-D camera (intrinsics ``model``; ``n_samples`` silhouette samples per fruit)."""
+class EthDepthCamera(_TomatoCamera):
+    """The eye-to-hand depth camera at its TRUE pose (intrinsics ``model``; ``n_samples`` samples per fruit)."""
+
+    model: PinholeCamera = ETH_CAMERA
+    name: str = "eth"
+    role = CameraRole.ETH
+
+    def pose(self, world: TomatoWorld) -> SE3:
+        return world.eth_pose
+
+
+@dataclass
+class EihCamera(_TomatoCamera):
+    """The eye-in-hand 2-D camera on the true arm (intrinsics ``model``; ``n_samples`` samples per fruit)."""
 
     model: PinholeCamera = EIH_CAMERA
-    n_samples: int = 64
     name: str = "eih"
-    period_s: float | None = None
-    latency_s: float = 0.0
-    _disc: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False)
+    role = CameraRole.EIH
 
-    def __post_init__(self) -> None:
-        require_range("n_samples", self.n_samples, 8, 4096)
-        self._disc = unit_disc(int(self.n_samples))
-
-    def capture(self, world: TomatoWorld, t: float, rng: np.random.Generator) -> TomatoFrame:
-        views = render_views(world.scene, self.model, world.eih_pose_true(), self._disc)
-        world.record_capture(CameraRole.EIH)
-        return TomatoFrame(self.name, t, self.model, arrival_s=t + self.latency_s, views=views)
-
-
-__all__ = ["EihCamera", "EthDepthCamera"]
+    def pose(self, world: TomatoWorld) -> SE3:
+        return world.eih_pose_true()
