@@ -152,23 +152,37 @@ class ArmCameraWorld:
         controlled with ``qdot`` held over the step (zero-order hold), so this joint-space update is exact.
         One pass of the chain loop gives both the end-effector orientation and the Jacobian the solver needs.
         """
+        h = self.dt if dt is None else require_positive("dt", dt)
+        res, xi_c, ach_c = self.resolve_camera_twist(v_c, w_c, h)
+        clamped = self.integrate(res.qdot, h)
+        return ArmStepInfo._make(self._q.copy(), res.qdot, xi_c, ach_c, xi_c - ach_c, res.velocity_limited,
+                                 res.at_position_limit, res.near_singular, clamped, res.manipulability, res)
+
+    def resolve_camera_twist(self, v_c: object, w_c: object, dt: float
+                             ) -> tuple[ResolvedRateResult, np.ndarray, np.ndarray]:
+        """The joint rates for the camera twist at the current ``q`` (nothing moves): the solver's result, the
+        requested and the achievable camera twist ``[v_c; w_c]`` (camera frame)."""
         v = _vec3("v_c", v_c)
         w = _vec3("w_c", w_c)
-        h = self.dt if dt is None else require_positive("dt", dt)
         xi_c = np.concatenate([v, w])
         xi_ee = self._W_inv @ xi_c
         chain, fr = self.chain, self._frames()
         R_b_ee = chain.tool_rotation(fr, self._ee_c)
         # [R v; R w] as one batched product (the same matrix-vector kernel as R @ v, R @ w)
         xi_base = np.matmul(R_b_ee, xi_ee.reshape(2, 3, 1)).reshape(6)
-        res = self.solver.solve_with_jacobian(self._q, xi_base, h, chain.jacobian_from_frames(fr, self._ee_c))
+        res = self.solver.solve_with_jacobian(self._q, xi_base, dt, chain.jacobian_from_frames(fr, self._ee_c))
         ach_b = res.twist_achieved
         ach_c = self._W @ np.matmul(R_b_ee.T, ach_b.reshape(2, 3, 1)).reshape(6)
-        # q <- clip(q + qdot h, q_min, q_max), on floats; "clamped" if that moved a joint by more than 1e-12
+        return res, xi_c, ach_c
+
+    def integrate(self, qdot: np.ndarray, dt: float) -> bool:
+        """Hold ``qdot`` (rad/s) for ``dt`` s: ``q <- clip(q + qdot dt, q_min, q_max)`` on floats; True when the
+        clip moved a joint by more than 1e-12 rad (it should not: the solver respects the bounds)."""
         q_l: list[float] = []
         clamped = False
-        for x, y, lo, hi in zip(self._q_l, res.qdot.tolist(), self._q_min_l, self._q_max_l, strict=True):
-            x = x + y * h
+        for x, y, lo, hi in zip(self._q_l, np.asarray(qdot, float).tolist(), self._q_min_l, self._q_max_l,
+                                strict=True):
+            x = x + y * dt
             c = lo if x < lo else (hi if x > hi else x)
             if c != x and abs(c - x) > 1e-12:
                 clamped = True
@@ -176,9 +190,8 @@ class ArmCameraWorld:
         self._q = np.array(q_l, float)
         self._q_l = q_l
         self._fr = None
-        self.time += h
-        return ArmStepInfo._make(self._q.copy(), res.qdot, xi_c, ach_c, xi_c - ach_c, res.velocity_limited,
-                                 res.at_position_limit, res.near_singular, clamped, res.manipulability, res)
+        self.time += dt
+        return clamped
 
 
 def place_arm_for_camera(chain: KinematicChain, cam_in_flange: SE3, desired_camera_pose: SE3,

@@ -23,9 +23,9 @@ from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import exp_so3
 from harvest_servo.robots.panda import panda
 from harvest_servo.scenarios.citrus import CitrusTiming, run_citrus
-from harvest_servo.stages.records import JointCommand
+from harvest_servo.stages.records import Command, CommandKind, JointCommand, RobotState
 from harvest_servo.worlds.arm_world import ArmCameraWorld, ArmStepInfo, place_arm_for_camera
-from harvest_servo.worlds.citrus_world import CitrusScene
+from harvest_servo.worlds.citrus_world import CitrusScene, CitrusWorld
 from harvest_servo.worlds.fruit_motion import PendulumSway
 
 ARM_FRUIT = np.array([0.60, 0.15, 0.50])
@@ -45,25 +45,54 @@ def arm_scene_start() -> tuple[np.ndarray, np.ndarray]:
 
 
 class ArmCameraBody:
-    """The arm as the citrus world's camera body (B = 1): the held camera twist is resolved into joint rates
-    and integrated at every physics step; each step's :class:`ArmStepInfo` is kept."""
+    """What is true: the arm as the citrus world's camera body (B = 1). It holds the joint rates it is sent and
+    integrates them at every physics step; its camera pose is the true one."""
 
-    def __init__(self, world: ArmCameraWorld) -> None:
-        self.world = world
-        self.infos: list[ArmStepInfo] = []
-        self._v = np.zeros(3)
-        self._w = np.zeros(3)
+    def __init__(self, arm: ArmCameraWorld) -> None:
+        self.arm = arm
+        self._qdot = np.zeros(arm.chain.n)
+
+    @property
+    def q(self) -> np.ndarray:
+        """The joint encoders (exact in this kinematic world)."""
+        return self.arm.q
 
     def camera_pose(self) -> SE3:
-        P = self.world.camera_pose()
+        P = self.arm.camera_pose()
         return SE3(P.R[None], P.t[None])
 
     def apply(self, command: JointCommand) -> None:
-        xi = np.asarray(command.velocity, float).reshape(6)
-        self._v, self._w = xi[:3], xi[3:]
+        self._qdot = np.asarray(command.velocity, float).reshape(self.arm.chain.n)
 
     def step(self, dt: float) -> None:
-        self.infos.append(self.world.apply_camera_twist(self._v, self._w, dt))
+        self.arm.integrate(self._qdot, dt)
+
+
+class ArmTwistRobot:
+    """What the robot believes: its own arm model (chain, hand-eye calibration, resolved-rate solver) fed with the
+    encoder readings; a camera twist in, joint rates out (the inverse of (8), DLS with limits). Each tick's solver
+    result is kept in ``infos``."""
+
+    def __init__(self, model: ArmCameraWorld) -> None:
+        self.model = model
+        self.infos: list[ArmStepInfo] = []
+
+    def state(self, world: CitrusWorld, t: float) -> RobotState:
+        body = world.body
+        assert isinstance(body, ArmCameraBody)
+        self.model.set_q(body.q)
+        P = self.model.camera_pose()
+        return RobotState(SE3(P.R[None], P.t[None]), q=self.model.q, proximity=world.proximity(), time_s=t)
+
+    def command(self, command: Command, state: RobotState, dt: float) -> JointCommand:
+        tw = command.twist
+        if command.kind is not CommandKind.TWIST or tw is None:
+            return JointCommand(velocity=np.zeros(self.model.chain.n))
+        res, xi_c, ach_c = self.model.resolve_camera_twist(np.reshape(tw.v, 3), np.reshape(tw.w, 3), dt)
+        self.infos.append(ArmStepInfo._make(self.model.q, res.qdot, xi_c, ach_c, xi_c - ach_c,
+                                            res.velocity_limited, res.at_position_limit, res.near_singular, False,
+                                            res.manipulability, res))
+        return JointCommand(velocity=res.qdot)
 
 
 def arm_comparison(cfg: Mehta2016Config, rng: np.random.Generator, quick: bool = False) -> dict[str, Any]:
@@ -93,16 +122,19 @@ def arm_comparison(cfg: Mehta2016Config, rng: np.random.Generator, quick: bool =
         gains = GainTable.stack([cfg.gains.with_gammas(*gb)], [controller == "robust"])
         seed = int(rng.integers(1 << 31))  # the same noise draws for both worlds
         for world_name in ("free", "arm"):
-            arm = None if world_name == "free" else ArmCameraBody(ArmCameraWorld(chain, q0, CAM_IN_FLANGE, timing.dt))
+            arm = robot = None
+            if world_name == "arm":  # the true arm and the robot's own model of it (identical here)
+                arm = ArmCameraBody(ArmCameraWorld(chain, q0, CAM_IN_FLANGE, timing.dt))
+                robot = ArmTwistRobot(ArmCameraWorld(chain, q0, CAM_IN_FLANGE, timing.dt))
             tr, _ = run_citrus(scene, cam, gains, cfg.switching, timing, np.random.default_rng(seed),
                                camera_pose0=SE3(R0[None], t0[None]) if arm is None else None, body=arm,
-                               limits=cfg.limits, record=True)
+                               robot=robot, limits=cfg.limits, record=True)
             assert tr is not None
             traces[(controller, world_name)] = tr
             m = run_metrics(tr, 0, cfg, case)
             m["world"] = world_name
-            if arm is not None:
-                infos = arm.infos
+            if robot is not None:
+                infos = robot.infos[:-1]  # the commands the arm executed (the last tick's is never held)
                 qd = np.array([i.qdot for i in infos])
                 m["velocity_limited_fraction"] = float(np.mean([i.velocity_limited for i in infos]))
                 m["position_limit_fraction"] = float(np.mean([i.at_position_limit for i in infos]))
