@@ -67,7 +67,7 @@ def render_views(scene: PlantScene, cam: PinholeCamera, pose: SE3, disc: tuple[n
             continue
         P = np.stack([C[0] + t.radius * du, C[1] + t.radius * dv, np.full_like(du, C[2])], -1)
         hidden = np.zeros((len(OCCLUDERS), du.shape[0]), bool)
-        uv = np.stack([cam.u0 + cam.fx * P[:, 0] / P[:, 2], cam.v0 + cam.fy * P[:, 1] / P[:, 2]], -1)
+        uv, _ = cam.project(P)  # the camera model, distortion included
         hidden[_ROW[OccluderKind.IMAGE_BORDER]] = ~cam.in_image(uv)
         leaf = hidden[_ROW[OccluderKind.LEAF]]
         for Lc, Lr in leaves:
