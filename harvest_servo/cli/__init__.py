@@ -3,6 +3,7 @@
 * ``demo`` (:mod:`.demo`): the seed's d_c = 140 mm citrus case, robust vs non-robust;
 * ``reproduce <paper>`` (:mod:`.reproduce`): one subcommand per registered reproduction;
 * ``analyze citrus-gains | dual-camera-gain`` (:mod:`.analyze`): gain design and gain intervals;
+* ``config show | check`` (:mod:`.config`): presets as YAML, validation of a configuration file;
 * ``servo visp-4pts`` (:mod:`harvest_servo.cli_servo`, mounted when it imports).
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the flag as typed and the valid range); 130
@@ -19,6 +20,7 @@ from collections.abc import Callable
 
 from harvest_servo import __version__
 from harvest_servo.cli import analyze, demo, reproduce
+from harvest_servo.cli import config as config_cli
 from harvest_servo.cli.inputs import PROG, Parser, choices_metavar, one_line
 from harvest_servo.errors import HarvestServoError
 
@@ -47,6 +49,7 @@ def build_parser() -> Parser:
     demo.add_parser(sub)
     reproduce.add_parser(sub)
     analyze.add_parser(sub)
+    config_cli.add_parser(sub)
     _mount_servo(sub)
     sub.metavar = choices_metavar(sub)
     return p
