@@ -7,7 +7,7 @@ import pytest
 
 from harvest_servo import __version__
 from harvest_servo.cli import build_parser, main
-from harvest_servo.cli.inputs import show_progress
+from harvest_servo.cli.inputs import leaf_parsers, show_progress
 
 
 def _strict_json(text):
@@ -16,15 +16,6 @@ def _strict_json(text):
     return json.loads(text, parse_constant=bad)
 
 
-def leaf_parsers(parser=None, prefix=()):
-    """(argv prefix, parser) of every runnable subcommand."""
-    parser = parser or build_parser()
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        yield prefix, parser
-        return
-    for name, p in subs[0].choices.items():
-        yield from leaf_parsers(p, (*prefix, name))
 
 
 def test_reproduce_mehta_quick(tmp_path, capsys):
@@ -103,7 +94,7 @@ def test_version(capsys):
 
 
 def test_every_option_has_help_and_shows_its_default(capsys):
-    for prefix, p in leaf_parsers():
+    for prefix, p in leaf_parsers(build_parser()):
         text = p.format_help()
         for a in p._actions:
             if not a.option_strings or isinstance(a, (argparse._HelpAction, argparse._VersionAction)):
@@ -116,7 +107,7 @@ def test_every_option_has_help_and_shows_its_default(capsys):
 
 
 def test_long_commands_have_no_progress_and_bars_only_on_a_terminal(monkeypatch):
-    for prefix, p in leaf_parsers():
+    for prefix, p in leaf_parsers(build_parser()):
         if prefix[0] in ("demo", "reproduce"):
             assert "--no-progress" in p._option_string_actions, prefix
     ns = argparse.Namespace(no_progress=False)
@@ -129,4 +120,4 @@ def test_long_commands_have_no_progress_and_bars_only_on_a_terminal(monkeypatch)
 
 def test_servo_is_mounted_when_it_imports():
     pytest.importorskip("harvest_servo.cli_servo")
-    assert ("servo", "visp-4pts") in {prefix for prefix, _ in leaf_parsers()}
+    assert ("servo", "visp-4pts") in {prefix for prefix, _ in leaf_parsers(build_parser())}

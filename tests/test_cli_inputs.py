@@ -6,7 +6,6 @@ so an option added later is probed without a change here. Nothing runs: the expe
 and the servo scenario are replaced by functions that fail the test if a bad value ever reaches them.
 """
 
-import argparse
 import os
 import subprocess
 import sys
@@ -14,7 +13,7 @@ import sys
 import pytest
 
 from harvest_servo.cli import build_parser, main
-from harvest_servo.cli.inputs import NumberType, OutputDirType
+from harvest_servo.cli.inputs import NumberType, OutputDirType, leaf_parsers
 from harvest_servo.experiments import registry
 
 BAD_NUMBERS = ["-1", "nan", "inf", "-inf", "1e308", "-1e308"]
@@ -24,17 +23,9 @@ VALID_NARGS = {"--adaptive": ["4", "0.4", "30"]}
 REVERSED = {"--z-eth": ["0.7", "0.6"], "--z-eih": ["0.2", "0.1"], "--adaptive": ["0.4", "4", "30"]}
 
 
-def _leaves(parser=None, prefix=()):
-    parser = parser or build_parser()
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        yield prefix, parser
-        return
-    for name, p in subs[0].choices.items():
-        yield from _leaves(p, (*prefix, name))
 
 
-LEAVES = dict(_leaves())
+LEAVES = dict(leaf_parsers(build_parser()))
 
 
 def _required_args(prefix, parser, out_dir, without):
@@ -178,7 +169,12 @@ def test_bad_out(prefix, capsys, tmp_path):
     (["demo", "--bogus"], "--bogus"),
 ])
 def test_usage_errors_are_one_line(argv, flag, capsys):
-    _check(capsys, argv, flag)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and flag in lines[0], err
+    assert lines[0].startswith("harvest-servo")
 
 
 def test_real_process_has_no_traceback(tmp_path):

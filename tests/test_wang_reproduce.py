@@ -1,28 +1,25 @@
 """Reproduction (quick mode) and the CLI paths of the Wang et al. experiments."""
 
-import argparse
 import json
 
 import pytest
 
-from harvest_servo import cli_wang
-from harvest_servo.report.wang_figures import reproduce
+from harvest_servo.cli import main
+from harvest_servo.experiments.registry import get_experiment
+from harvest_servo.report.writers import writer_for
 
 
-def _parser():
-    parser = argparse.ArgumentParser(prog="harvest-servo")
-    sub = parser.add_subparsers()
-    an = sub.add_parser("analyze").add_subparsers()
-    cli_wang.add_analyze_parser(an)
-    rp = sub.add_parser("reproduce").add_subparsers()
-    cli_wang.add_reproduce_parser(rp)
-    return parser
+def reproduce(out, quick, seed):
+    """The quick reproduction written by the registry's writer; returns the saved metrics."""
+    exp = get_experiment("wang")
+    result = exp.run(exp.config(quick=quick, seed=seed))
+    writer_for("wang")(result, out)
+    return json.loads((out / "metrics.json").read_text())
 
 
 def test_cli_analyze_json(capsys):
-    ns = _parser().parse_args(["analyze", "dual-camera-gain", "--f-eth", "390", "--f-eih", "500",
-                               "--z-eth", "0.56", "0.68", "--z-eih", "0.16", "0.18", "--json"])
-    assert ns.func(ns) == 0
+    assert main(["analyze", "dual-camera-gain", "--f-eth", "390", "--f-eih", "500",
+                 "--z-eth", "0.56", "0.68", "--z-eih", "0.16", "0.18", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert set(d) == {"stable", "optimal", "cases"}
     assert d["optimal"] == pytest.approx([0.1835, 0.2507], abs=5e-4)
@@ -30,12 +27,8 @@ def test_cli_analyze_json(capsys):
 
 
 def test_cli_analyze_bad_input_exit_code(capsys):
-    """Exit code 2 and one line naming the field, whether the value is rejected while parsing or when running."""
-    try:
-        ns = _parser().parse_args(["analyze", "dual-camera-gain", "--f-eth", "-3", "--f-eih", "500", "--json"])
-        code = ns.func(ns)
-    except SystemExit as exc:
-        code = exc.code
+    """Exit code 2 and one line naming the flag."""
+    code = main(["analyze", "dual-camera-gain", "--f-eth", "-3", "--f-eih", "500", "--json"])
     assert code == 2
     err = capsys.readouterr().err
     assert "f_eth_px" in err or "--f-eth" in err
@@ -77,7 +70,7 @@ def test_reproduce_quick_content(quick_metrics):
 
 
 def test_cli_reproduce(tmp_path, capsys):
-    ns = _parser().parse_args(["reproduce", "wang", "--out", str(tmp_path), "--quick", "--seed", "1"])
-    assert ns.func(ns) == 0
-    assert (tmp_path / "metrics.json").exists()
+    out = tmp_path / "wang"
+    assert main(["reproduce", "wang", "--out", str(out), "--quick", "--seed", "1", "--no-progress"]) == 0
+    assert (out / "metrics.json").exists()
     assert "success" in capsys.readouterr().out

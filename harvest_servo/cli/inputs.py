@@ -219,3 +219,14 @@ def staged_output(flag: str, target: Path) -> Iterator[Path]:
         raise CliInputError(f"argument {flag}: {target} cannot be written ({exc.strerror or exc})") from exc
     with stage:
         yield staging
+
+
+def leaf_parsers(parser: argparse.ArgumentParser, prefix: tuple[str, ...] = ()
+                 ) -> Iterator[tuple[tuple[str, ...], argparse.ArgumentParser]]:
+    """``(argv prefix, parser)`` of every runnable subcommand below ``parser`` (a walk of the command tree)."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prefix, parser
+        return
+    for name, p in subs[0].choices.items():
+        yield from leaf_parsers(p, (*prefix, name))

@@ -113,17 +113,3 @@ def write_figures(out_dir: pathlib.Path, metrics: dict[str, Any]) -> list[pathli
     out = pathlib.Path(out_dir)
     return [_fig_gain_analysis(out, metrics), _fig_gain_study(out, metrics), _fig_events(out, metrics),
             _fig_campaign(out, metrics)]
-
-
-def reproduce(out_dir: pathlib.Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
-    """Run the Wang reproduction and write ``metrics.json``, ``report.md`` and the PNG figures into ``out_dir``
-    (created if needed; written in place). Returns the saved metrics (claims and figure names included)."""
-    from harvest_servo.experiments.registry import get_experiment
-    from harvest_servo.report.writers import writer_for
-
-    out_dir = pathlib.Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    exp = get_experiment("wang")
-    result = exp.run(exp.config(quick=quick, seed=seed))
-    files = writer_for("wang")(result, out_dir)
-    return {**result.metrics_json(), "figures": [f for f in files if f.endswith(".png")]}

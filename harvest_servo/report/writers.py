@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from harvest_servo.experiments.contract import ReproductionResult, jsonable
+from harvest_servo.experiments.contract import Claim, ReproductionResult, jsonable
 from harvest_servo.report import mehta_figures, mehta_report, wang_figures, wang_report
 from harvest_servo.report.markdown import claims_table
 
@@ -30,34 +30,36 @@ def _metrics_with_figures(result: ReproductionResult, figures: list[str]) -> dic
     return {**result.metrics_json(), "figures": figures}
 
 
+def _write(result: ReproductionResult, out_dir: Path, figures: list[str],
+           render: Callable[[dict[str, Any], list[Claim], list[str]], str]) -> list[str]:
+    """metrics.json (with the figure list) and report.md beside the figures already written."""
+    metrics = _metrics_with_figures(result, figures)
+    dump_json(out_dir / "metrics.json", metrics)
+    (out_dir / "report.md").write_text(render(metrics, result.claims, figures))
+    return ["metrics.json", "report.md", *figures]
+
+
 def write_mehta2016(result: ReproductionResult, out_dir: Path) -> list[str]:
     """Figures 3-7, B.13-B.15, the camera-rate and arm figures, metrics.json and report.md."""
     out_dir = Path(out_dir)
     figures = mehta_figures.write_all(out_dir, result.config, result.artifacts["traces"], result.metrics,
                                       result.artifacts.get("arm_traces"))
-    metrics = _metrics_with_figures(result, figures)
-    dump_json(out_dir / "metrics.json", metrics)
-    (out_dir / "report.md").write_text(mehta_report.render(metrics, result.claims, figures))
-    return ["metrics.json", "report.md", *figures]
+    return _write(result, out_dir, figures, mehta_report.render)
 
 
 def write_wang(result: ReproductionResult, out_dir: Path) -> list[str]:
     """Gain analysis, gain study, events and campaign figures, metrics.json and report.md."""
     out_dir = Path(out_dir)
     figures = [p.name for p in wang_figures.write_figures(out_dir, result.metrics)]
-    metrics = _metrics_with_figures(result, figures)
-    dump_json(out_dir / "metrics.json", metrics)
-    (out_dir / "report.md").write_text(wang_report.render(metrics, result.claims, figures))
-    return ["metrics.json", "report.md", *figures]
+    return _write(result, out_dir, figures, wang_report.render)
 
 
 def write_generic(result: ReproductionResult, out_dir: Path) -> list[str]:
     """For an experiment without a writer of its own: metrics.json and a report with the claims table."""
-    out_dir = Path(out_dir)
-    dump_json(out_dir / "metrics.json", _metrics_with_figures(result, []))
-    lines = [f"# Reproduction: {result.name}", "", "## Claims", "", *claims_table(result.claims), ""]
-    (out_dir / "report.md").write_text("\n".join(lines))
-    return ["metrics.json", "report.md"]
+    def render(metrics: dict[str, Any], claims: list[Claim], figures: list[str]) -> str:
+        return "\n".join([f"# Reproduction: {result.name}", "", "## Claims", "", *claims_table(claims), ""])
+
+    return _write(result, Path(out_dir), [], render)
 
 
 #: name of a registered experiment -> its writer

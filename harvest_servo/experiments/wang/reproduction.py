@@ -13,7 +13,7 @@ Every event runs on the stages of ``scenarios.tomato`` (a ``TomatoPlacement`` pe
 ``Runner`` per event).
 
 Every random draw comes from ``numpy.random.Generator`` seeded by ``seed``. :func:`run` returns the metrics
-dict and does no I/O; ``harvest_servo.report.wang_figures.reproduce`` writes metrics.json, report.md and the
+dict and does no I/O; the registry's writer (``harvest_servo.report.writers``) writes metrics.json, report.md and the
 PNG figures.
 """
 
