@@ -93,3 +93,42 @@ def test_a_stem_too_strong_to_pull_is_a_detach_failure():
 def test_same_seed_same_report(mission):
     again, _ = run_citrus_mission(GROVE, seed=0)
     assert again.to_json() == mission[0].to_json()
+
+
+def test_the_mission_log_and_outputs(mission, tmp_path):
+    from mcap.reader import make_reader
+
+    from harvest_servo.mission.mission import MissionStep
+    from harvest_servo.runs.simulation import write_mission
+    from harvest_servo.stages.records import Status
+
+    report, extra = mission
+    log = extra["run_log"]
+    (st,) = log.statuses
+    steps = st.fields["step"][1]
+    assert steps[0] is MissionStep.SURVEY
+    # the log follows the mission: each harvest step appears, in the mission's order for the first fruit
+    first = [s for i, s in enumerate(steps) if i == 0 or s is not steps[i - 1]]
+    assert first[:7] == [MissionStep.SURVEY, MissionStep.APPROACH, MissionStep.GRIP, MissionStep.DETACH,
+                         MissionStep.RETRIEVE, MissionStep.DROP, MissionStep.APPROACH]
+    statuses = st.fields["status"][1]
+    assert all(s is Status.OK for s, k in zip(statuses, steps, strict=True) if k is not MissionStep.APPROACH)
+    # sampled at LOG_HZ over the whole mission
+    assert log.time_span[1] == pytest.approx(extra["sim_s"], abs=0.2)
+    assert np.median(np.diff(st.t)) == pytest.approx(0.1, abs=0.02)
+    # the survey's fixed-camera detections are the mapped fruit; the hand camera saw the target during the approach
+    dets = {d.camera: d for d in log.detections}
+    assert len(dets["fixed"].detections[0]) == report.detected
+    hand_seen = [bool(d) for d, k in zip(dets["cih"].detections, steps, strict=True) if k is MissionStep.APPROACH]
+    assert np.mean(hand_seen) > 0.5
+    assert all(not d for d, k in zip(dets["cih"].detections, steps, strict=True) if k is MissionStep.GRIP)
+    files = write_mission(report, extra, tmp_path, world="citrus grove", controller="robust_citrus",
+                          perception="color")
+    assert {"metrics.json", "report.md", "mission_timeline.png", "run.mcap"} <= set(files)
+    with open(tmp_path / "run.mcap", "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert {"/mission/status", "/tf", "/scene/fruit", "/camera_fixed/detections"} <= topics
+    att = report.to_json()["attempts"]
+    assert att[0]["start_s"] == pytest.approx(1.0 / 30.0)  # after the survey: one frame of the 30 Hz camera
+    for a in att:
+        assert sum(a["step_s"]) == pytest.approx(a["duration_s"])

@@ -30,7 +30,8 @@ from harvest_servo.mission.harvest_order import TravelTime, plan_harvest_order
 
 
 class MissionStep(Enum):
-    """The steps of one fruit's harvest (and the survey)."""
+    """The steps of one fruit's harvest, the survey, and the back-off after a failed step (:meth:`Skills.recover`;
+    not one of :data:`HARVEST_STEPS`)."""
 
     SURVEY = "survey"
     ALIGN = "align"
@@ -39,6 +40,7 @@ class MissionStep(Enum):
     DETACH = "detach"
     RETRIEVE = "retrieve"
     DROP = "drop"
+    RECOVER = "recover"
 
 
 class MissionFailure(Enum):
@@ -84,7 +86,8 @@ class Skills(Protocol):
 
 @dataclass(frozen=True)
 class Attempt:
-    """One try at one fruit: the steps done, how it ended, its time."""
+    """One try at one fruit: the steps done, how it ended, its time; ``start_s`` its start on the mission's clock
+    and ``step_s`` each step's duration (same order as ``steps``; their sum is ``duration_s``)."""
 
     fruit_id: int
     attempt: int
@@ -92,6 +95,8 @@ class Attempt:
     ok: bool
     cause: MissionFailure | None
     duration_s: float
+    start_s: float = 0.0
+    step_s: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -125,7 +130,8 @@ class MissionReport:
                 "failures": dict(self.failures), "damage_events": self.damage, "total_s": self.total_s,
                 "attempts": [{"fruit_id": a.fruit_id, "attempt": a.attempt, "steps": [s.value for s in a.steps],
                               "ok": a.ok, "cause": None if a.cause is None else a.cause.value,
-                              "duration_s": a.duration_s} for a in self.attempts]}
+                              "duration_s": a.duration_s, "start_s": a.start_s, "step_s": list(a.step_s)}
+                             for a in self.attempts]}
 
 
 HARVEST_STEPS = (MissionStep.ALIGN, MissionStep.APPROACH, MissionStep.GRIP, MissionStep.DETACH, MissionStep.RETRIEVE,
@@ -174,11 +180,13 @@ class Mission:
             while True:
                 f.attempts += 1
                 steps: list[MissionStep] = []
+                step_s: list[float] = []
                 t_att = t
                 ok, cause = True, None
                 for step in HARVEST_STEPS:
                     r = self.skills.step(step, f)
                     steps.append(step)
+                    step_s.append(r.duration_s)
                     t += r.duration_s
                     damage += r.damage
                     new = self.map.add_view(r.observations)
@@ -187,7 +195,7 @@ class Mission:
                     if not r.ok:
                         ok, cause = False, r.cause or MissionFailure.OTHER
                         break
-                attempts.append(Attempt(f.id, f.attempts, tuple(steps), ok, cause, t - t_att))
+                attempts.append(Attempt(f.id, f.attempts, tuple(steps), ok, cause, t - t_att, t_att, tuple(step_s)))
                 if ok:
                     f.status = FruitStatus.HARVESTED
                     cycle.append(t - first_start[f.id])

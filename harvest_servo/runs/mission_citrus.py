@@ -54,11 +54,21 @@ from harvest_servo.config.load import load_config
 from harvest_servo.config.schema import RunConfig
 from harvest_servo.errors import InvalidParameterError, require_option, require_range
 from harvest_servo.experiments.mehta2016.arm import ArmTwistRobot
+from harvest_servo.geometry.se3 import SE3
+from harvest_servo.logs.runlog import (
+    DetectionSeries,
+    FruitSeries,
+    ImageSeries,
+    RunLog,
+    StatusSeries,
+    TransformSeries,
+    camera_frame,
+)
 from harvest_servo.mission.fruit_map import MappedFruit, Observation, observe
 from harvest_servo.mission.mission import Mission, MissionFailure, MissionReport, MissionStep, SkillResult
 from harvest_servo.perception.color_detector import CITRUS_RIPE, FOLIAGE, ColorDetector, ColorThresholds
 from harvest_servo.perception.segmentation import SegmentationPerception
-from harvest_servo.report.video import Overlay, draw_overlay, side_by_side
+from harvest_servo.report.video import Overlay, draw_overlay, encode_jpeg, side_by_side
 from harvest_servo.robots.panda import panda
 from harvest_servo.runner import Runner, Timing
 from harvest_servo.runs.simulate_citrus import FIXED, HAND, START_CAMERA, approach_perception, approach_stages
@@ -71,6 +81,8 @@ from harvest_servo.worlds.mj.grove import GroveParams
 
 #: Servo rate of the grip / detach / retrieve / drop skills (Hz; the physics rate must be a multiple).
 CONTROL_HZ = 60.0
+#: Sampling rate of the mission's run log and video (Hz of simulated time).
+LOG_HZ = 10.0
 #: The fruit counts as out of the jaws after this long without a jaw contact (s).
 LOST_S = 0.1
 #: The TCP's distance ahead of the hand camera along the optical axis (m).
@@ -114,21 +126,75 @@ class MissionCitrusWorld(MjCitrusWorld):
                                for k in order]
 
 
-class _StatusRecorder:
-    """Per approach tick: the command's status and whether the hand camera saw the target."""
+class _DetectionTap:
+    """A perception stage that remembers what it reported last (for the mission log's detections)."""
 
-    def __init__(self, grab: Callable[[str], None] | None = None, every: int = 3) -> None:
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.last: list[tuple[float, float, float, str]] = []
+
+    def detect(self, frame: Any, rng: np.random.Generator) -> tuple[Any, ...]:
+        dets = tuple(self.inner.detect(frame, rng))
+        self.last = [(float(np.asarray(d.centroid_px).reshape(-1)[0]), float(np.asarray(d.centroid_px).reshape(-1)[1]),
+                      float(np.sqrt(max(float(np.asarray(d.area_px2).reshape(-1)[0]), 0.0) / np.pi)), str(d.label))
+                     for d in dets if bool(np.asarray(d.valid).reshape(-1)[0])]
+        return dets
+
+
+@dataclass
+class MissionTrace:
+    """The mission's run log, sampled at :data:`LOG_HZ` of simulated time (every skill, the approach included): the
+    hand camera's and the TCP's poses, every grove fruit, the mission step and the approach's command status, the
+    detections each camera's perception reported last, and (with video) both cameras' images as JPEG."""
+
+    t: list[float] = field(default_factory=list)
+    cam_rot: list[np.ndarray] = field(default_factory=list)
+    cam_pos: list[np.ndarray] = field(default_factory=list)
+    tcp_rot: list[np.ndarray] = field(default_factory=list)
+    tcp_pos: list[np.ndarray] = field(default_factory=list)
+    fruits: list[np.ndarray] = field(default_factory=list)
+    step: list[MissionStep] = field(default_factory=list)
+    status: list[Status] = field(default_factory=list)
+    detections: dict[str, list[list[tuple[float, float, float, str]]]] = field(
+        default_factory=lambda: {HAND: [], FIXED: []})
+    images: dict[str, tuple[list[float], list[bytes]]] = field(default_factory=dict)
+
+    def run_log(self, world: MjCitrusWorld, setup: MjCitrusSetup, perception: str) -> RunLog | None:
+        """The :class:`RunLog` (None before the first sample)."""
+        if not self.t:
+            return None
+        t = np.array(self.t)
+        grove = world.grove
+        tf = [TransformSeries("base", camera_frame(HAND), t, SE3(np.array(self.cam_rot), np.array(self.cam_pos))),
+              TransformSeries("base", "gripper", t, SE3(np.array(self.tcp_rot), np.array(self.tcp_pos))),
+              TransformSeries("base", camera_frame(FIXED), t[:1], SE3(setup.fixed_pose.R[None],
+                                                                      setup.fixed_pose.t[None]), static=True)]
+        fr = FruitSeries("base", t, np.array(self.fruits), 2.0 * np.array([f.semi_axes_m for f in grove.fruit]),
+                         list(range(grove.n_fruit)), np.array([[1.0, 0.55, 0.0, 1.0]] * grove.n_fruit))
+        st = [StatusSeries("/mission/status", t, {"step": (MissionStep, self.step), "status": (Status, self.status)},
+                           "the mission step and the approach command's status (OK outside the approach)")]
+        dets = [DetectionSeries(name, t, d) for name, d in self.detections.items()]
+        ims = [ImageSeries(name, np.array(ts), data, "jpeg") for name, (ts, data) in self.images.items() if ts]
+        return RunLog("mission-citrus", tf, {HAND: setup.hand_camera, FIXED: setup.fixed_camera}, (), st, fr, dets,
+                      {"world": "citrus", "controller": "robust_citrus", "perception": perception}, ims)
+
+
+class _StatusRecorder:
+    """Per approach tick: the command's status and whether the hand camera saw the target; every ``every``-th tick
+    ``sample(text, status)`` (the mission log and video)."""
+
+    def __init__(self, sample: Callable[[str, Status], None], every: int = 3) -> None:
         self.status: list[Status] = []
         self.valid: list[bool] = []
-        self.grab, self.every = grab, max(1, int(every))
+        self.sample, self.every = sample, max(1, int(every))
 
     def record(self, t: float, world: Any, robot: RobotState, estimate: Any, command: Command,
                joint_command: JointCommand) -> None:
         self.status.append(Status(int(np.asarray(command.status).reshape(-1)[0])))
         self.valid.append(bool(np.asarray(estimate.image_valid).reshape(-1)[0]))
-        if self.grab is not None and (len(self.status) - 1) % self.every == 0:
+        if (len(self.status) - 1) % self.every == 0:
             phase = Phase(int(np.asarray(command.phase).reshape(-1)[0])) if command.phase is not None else None
-            self.grab(f"approach {phase.name if phase is not None else ''} {self.status[-1].name}")
+            self.sample(f"approach {phase.name if phase is not None else ''} {self.status[-1].name}", self.status[-1])
 
     def result(self) -> None:
         return None
@@ -159,6 +225,7 @@ class CitrusSkills:
     video: bool = False
     events: list[dict[str, Any]] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
+    trace: MissionTrace = field(default_factory=MissionTrace)
 
     def __post_init__(self) -> None:
         require_option("perception", self.perception, ("color", "segmentation"))
@@ -181,6 +248,8 @@ class CitrusSkills:
         self.video_hand = MjCamera(self.setup.hand_camera, "panda_hand_camera", period_s=None, name=HAND, rgb=True,
                                    depth=False, visible_fraction=False)
         self._skill = ""
+        self._step = MissionStep.SURVEY
+        self._taps: dict[str, _DetectionTap] = {}
         m = w.model
         self._jaws = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in w.arm_info.jaw_geom_names]
         self._fruit_geom = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f.geom) for f in w.grove.fruit])
@@ -251,24 +320,52 @@ class CitrusSkills:
             w.apply(JointCommand(velocity=np.zeros(n) if qd is None else qd))
             w.step(self.servo_dt)
             k += 1
-            if self.video and k % max(1, round(CONTROL_HZ / 10)) == 0:
-                self._grab()
+            if k % max(1, round(CONTROL_HZ / LOG_HZ)) == 0:
+                self._tick()
             outcome = done()
             if outcome is not None:
                 break
         w.apply(JointCommand(velocity=np.zeros(n)))
         return outcome, w.time_s - t0
 
-    def _grab(self, text: str = "") -> None:
-        """One video frame: the hand and the fixed camera side by side (10 Hz), with the time and the skill."""
+    def _tick(self, text: str = "", status: Status = Status.OK,
+              detections: dict[str, list[tuple[float, float, float, str]]] | None = None) -> None:
+        """One sample of the mission log (:class:`MissionTrace`) and, with video, one frame: the hand and the fixed
+        camera side by side with the time, the skill and the detections drawn."""
+        w, tr = self.world, self.trace
+        t = w.time_s
+        truth = w.truth()
+        tcp = w.arm.tcp_pose(w.data)
+        tr.t.append(t)
+        tr.cam_rot.append(np.asarray(truth.camera_pose.R, float).reshape(3, 3))
+        tr.cam_pos.append(np.asarray(truth.camera_pose.t, float).reshape(3))
+        tr.tcp_rot.append(np.asarray(tcp.R, float).reshape(3, 3))
+        tr.tcp_pos.append(np.asarray(tcp.t, float).reshape(3))
+        tr.fruits.append(np.asarray(truth.fruits_b, float).copy())
+        tr.step.append(self._step)
+        tr.status.append(status)
+        dets = detections if detections is not None else {n: list(tap.last) for n, tap in self._taps.items()}
+        for name in (HAND, FIXED):
+            tr.detections[name].append(dets.get(name, []))
+        if not self.video:
+            return
         rng = np.random.default_rng(0)
-        t = self.world.time_s
         tiles = []
-        for cam, label in ((self.video_hand, "hand camera"), (self.survey_cam, "fixed camera")):
-            f = cam.capture(self.world, t, rng)
-            if f.image is not None:
-                lines = (f"t = {t:5.2f} s  {text or self._skill}", label) if cam is self.video_hand else (label,)
-                tiles.append(draw_overlay(f.image, Overlay(None, (), lines)))
+        for cam, name, label in ((self.video_hand, HAND, "hand camera"), (self.survey_cam, FIXED, "fixed camera")):
+            f = cam.capture(w, t, rng)
+            if f.image is None:
+                continue
+            ts, data = tr.images.setdefault(name, ([], []))
+            ts.append(t)
+            data.append(encode_jpeg(f.image))
+            lines = (f"t = {t:5.2f} s  {text or self._skill}", label) if cam is self.video_hand else (label,)
+            target = None
+            if cam is self.video_hand and self._step is MissionStep.APPROACH:
+                x = np.asarray(truth.fruit_in_camera, float).reshape(1, 3)
+                if x[0, 2] > 0:
+                    uv = self.setup.hand_camera.project(x)[0][0]
+                    target = (float(uv[0]), float(uv[1]))
+            tiles.append(draw_overlay(f.image, Overlay(target, tuple(dets.get(name, [])), lines)))
         if tiles:
             self.frames.append(side_by_side(tiles))
 
@@ -296,14 +393,16 @@ class CitrusSkills:
         frame = self.survey_cam.capture(w, w.time_s, rng)
         cam, pose = self.setup.fixed_camera, self.setup.fixed_pose
         obs: list[Observation] = []
+        seen: list[tuple[float, float, float, str]] = []  # the survey's detections (u, v, radius, label), for the log
         if self.perception == "color":
             for d in ColorDetector((CITRUS_RIPE,), (FOLIAGE, BARK)).detect(frame, rng):
                 if not bool(np.asarray(d.valid).reshape(-1)[0]):
                     continue
                 area = float(np.asarray(d.area_px2).reshape(-1)[0])
                 z = float(depth_from_area(area, cam, CITRUS))
-                obs.append(observe(cam, pose, np.asarray(d.centroid_px, float).reshape(2), z, label=d.label,
-                                   camera_name=FIXED, stamp_s=w.time_s))
+                uv = np.asarray(d.centroid_px, float).reshape(2)
+                obs.append(observe(cam, pose, uv, z, label=d.label, camera_name=FIXED, stamp_s=w.time_s))
+                seen.append((float(uv[0]), float(uv[1]), float(np.sqrt(area / np.pi)), str(d.label)))
         else:
             for d in SegmentationPerception(min_pixels=20.0).detect(frame, rng):
                 if not bool(np.asarray(d.valid).reshape(-1)[0]):
@@ -312,8 +411,11 @@ class CitrusSkills:
                 if not area > 0:
                     continue
                 z = float(depth_from_area(area, cam, CITRUS))
-                obs.append(observe(cam, pose, np.asarray(d.centroid_px, float).reshape(2), z,
-                                   label=FruitClass.FRUIT, camera_name=FIXED, stamp_s=w.time_s))
+                uv = np.asarray(d.centroid_px, float).reshape(2)
+                obs.append(observe(cam, pose, uv, z, label=FruitClass.FRUIT, camera_name=FIXED, stamp_s=w.time_s))
+                seen.append((float(uv[0]), float(uv[1]), float(np.sqrt(area / np.pi)), str(FruitClass.FRUIT)))
+        self._skill = "survey"
+        self._tick("survey", detections={FIXED: seen})
         # one frame period: the arm holds still meanwhile
         w.apply(JointCommand(velocity=np.zeros(self.chain.n)))
         w.step(self.period)
@@ -326,6 +428,7 @@ class CitrusSkills:
         b0 = self._branch_hits()
         t0 = w.time_s
         self._skill = f"{step.value} fruit {fruit.id}"
+        self._step = step
         if step is MissionStep.ALIGN:
             r = SkillResult(True, 0.0)
         elif step is MissionStep.APPROACH:
@@ -349,6 +452,8 @@ class CitrusSkills:
 
     def recover(self, fruit: MappedFruit) -> SkillResult:
         b0 = self._branch_hits()
+        self._skill = f"recover fruit {fruit.id}"
+        self._step = MissionStep.RECOVER
         self._gripper(self.open_opening_m)
         _, t1 = self._servo(lambda: None, lambda: None, 0.3)
 
@@ -369,17 +474,19 @@ class CitrusSkills:
         w.set_target(int(np.argmin(np.linalg.norm(rest - np.asarray(fruit.mean, float), axis=1))))
         x = setup.fixed_pose.apply_inverse(np.asarray(fruit.mean, float)[None])
         u = setup.fixed_camera.project(x)[0][0]
-        perception = approach_perception(self.perception, (float(u[0]), float(u[1])))
+        self._taps = {name: _DetectionTap(stage) for name, stage in
+                      approach_perception(self.perception, (float(u[0]), float(u[1]))).items()}
         estimator, controller, safety = approach_stages(setup, cfg)
         robot = ArmTwistRobot(ArmCameraWorld(panda(), w.body.q, PANDA_CAM_IN_FLANGE, self.period))
-        rec = _StatusRecorder(self._grab if self.video else None, max(1, round(self.camera_hz / 10)))
-        runner = Runner(w, robot, [self.hand, self.fixed], perception, estimator, controller, safety,
+        rec = _StatusRecorder(self._tick, max(1, round(self.camera_hz / LOG_HZ)))
+        runner = Runner(w, robot, [self.hand, self.fixed], dict(self._taps), estimator, controller, safety,
                         Timing(self.dt, self.period, self.approach_timeout_s), rec)
         estimator.reset()
         controller.reset()
         safety.reset()
         self._approach_k += 1
         summary = runner.run(np.random.default_rng([self.seed, 11, self._approach_k]), reset=False)
+        self._taps = {}
         w.apply(JointCommand(velocity=np.zeros(self.chain.n)))
         duration = summary.time_s + self.period
         w.step(self.period)  # the last tick's command held for one period
@@ -509,6 +616,7 @@ def run_citrus_mission(grove: GroveParams, *, seed: int = 0, perception: str = "
     detached = [int(i) for i in np.nonzero(world.truth().detached)[0]]
     extra: dict[str, Any] = {"events": skills.events, "harvested_truth": [i for i in dropped if i in detached],
                              "detached": detached, "log": mission.log, "sim_s": world.time_s, "wall_s": wall,
+                             "run_log": skills.trace.run_log(world, setup, perception),
                              "real_time_factor": world.time_s / wall if wall > 0 else None,
                              "fruit_truth": world.truth().fruits_b, "map": [f.mean.copy() for f in mission.map.fruit],
                              "frames": skills.frames}

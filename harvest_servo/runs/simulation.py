@@ -140,19 +140,31 @@ def write_mission(report: object, extra: dict[str, Any], out_dir: Path, *, world
                   perception: str, fps: float = 10.0) -> list[str]:
     """The outputs of a harvest mission (``simulate --mission``): ``metrics.json`` with ``"mission"``
     (:meth:`~harvest_servo.mission.mission.MissionReport.to_json`), the real-time factor and the ground-truth harvest,
-    ``report.md``, and ``cameras.mp4`` of the video frames when there are any."""
+    ``report.md``, ``mission_timeline.png`` (:func:`~harvest_servo.report.mission_figures.mission_timeline`),
+    ``cameras.mp4`` of the video frames when there are any and ``run.mcap`` when ``extra["run_log"]`` holds a
+    :class:`~harvest_servo.logs.runlog.RunLog`."""
     from harvest_servo.experiments.contract import jsonable
+    from harvest_servo.report.mission_figures import mission_timeline
     from harvest_servo.report.video import VideoWriter
 
     out_dir = Path(out_dir)
     mission = report.to_json()  # type: ignore[attr-defined]
     files = ["metrics.json", "report.md"]
+    title = f"Harvest mission: {controller} in the {world} ({perception})"
+    if mission_timeline(out_dir / "mission_timeline.png", mission, title):
+        files.append("mission_timeline.png")
     frames = list(extra.get("frames") or [])
     if frames:
         with VideoWriter(out_dir / "cameras.mp4", fps) as v:
             for f in frames:
                 v.add(f)
         files.append("cameras.mp4")
+    run_log = extra.get("run_log")
+    if isinstance(run_log, RunLog):
+        from harvest_servo.logs.mcap_writer import write_mcap
+
+        write_mcap(run_log, out_dir / "run.mcap")
+        files.append("run.mcap")
     metrics = {"world": world, "controller": controller, "perception": perception, "mission": mission,
                "harvested_truth": list(extra.get("harvested_truth", [])), "sim_time_s": extra.get("sim_s"),
                "wall_time_s": extra.get("wall_s"), "real_time_factor": extra.get("real_time_factor")}
@@ -164,10 +176,16 @@ def write_mission(report: object, extra: dict[str, Any], out_dir: Path, *, world
              f"{_value(m['cycle_s_mean'])} s, p95 {_value(m['cycle_s_p95'])} s; damage events {m['damage_events']}; "
              f"real-time factor {_value(metrics['real_time_factor'])}.", "", "## Failures by cause", ""]
     lines += [f"- {k}: {v}" for k, v in m["failures"].items()] or ["- none"]
-    lines += ["", "## Attempts", "", "| fruit | attempt | steps | ok | cause | s |", "|---|---|---|---|---|---|"]
+    if "mission_timeline.png" in files:
+        lines += ["", "## Timeline", "", "![mission timeline](mission_timeline.png)"]
+    lines += ["", "## Attempts", "", "| fruit | attempt | start (s) | steps | ok | cause | s |",
+              "|---|---|---|---|---|---|---|"]
     for a in m["attempts"]:
-        lines.append(f"| {a['fruit_id']} | {a['attempt']} | {' > '.join(a['steps'])} | {a['ok']} | "
-                     f"{_value(a['cause'])} | {a['duration_s']:.2f} |")
+        lines.append(f"| {a['fruit_id']} | {a['attempt']} | {a['start_s']:.2f} | {' > '.join(a['steps'])} | "
+                     f"{a['ok']} | {_value(a['cause'])} | {a['duration_s']:.2f} |")
+    if "run.mcap" in files:
+        lines += ["", "Open `run.mcap` in Foxglove (layout: `docs/foxglove_layout.json`): the arm and camera frames, "
+                  "the fruit, each camera's images with its detections, and the mission step on `/mission/status`."]
     lines += ["", "## Files", "", *(f"- `{f}`" for f in files), ""]
     (out_dir / "report.md").write_text("\n".join(lines))
     return files
