@@ -6,8 +6,8 @@ import pathlib
 import harvest_servo
 
 LAYER = {"errors": 0, "geometry": 1, "cameras": 1, "analysis": 1, "stages": 1,
-         "perception": 2, "estimation": 2, "control": 2, "safety": 2, "robots": 2,
-         "worlds": 3, "runner": 3,
+         "perception": 2, "estimation": 2, "control": 2, "safety": 2, "robots": 2, "calibration": 2,
+         "worlds": 3, "runner": 3, "faults": 3,
          "experiments": 4, "mission": 4, "benchmark": 4, "scenarios": 4,
          "config": 5, "logs": 5, "report": 5,
          "runs": 6, "sweeps": 7, "cli": 8, "cli_servo": 8, "ros": 8}

@@ -217,7 +217,8 @@ BAD = [
     ("safety.timeout_s=0", "safety.timeout_s", "must be > 0"),
     ("robot.kind=ur5", "robot.kind", "'scara'"),
     ("perception.kind=onnx", "perception.kind", "'ideal'"),
-    ("faults=[{kind: dropout}]", "faults", "no fault kinds are supported yet"),
+    ("faults=[{kind: dropout}]", "faults[0].kind", "must be one of ['actuator_deadband'"),
+    ("faults=[{kind: detection_dropout, probability: 1.5}]", "faults[0].probability", "<= 1"),
     ("seed=-1", "seed", "must be >= 0 and <= 9223372036854775807, got -1"),
     ("seed=true", "seed", "must be an integer"),
     ("duration_s=inf", "duration_s", "finite"),
@@ -271,7 +272,8 @@ def test_unknown_key_names_the_closest_valid_one(override: str, message: str) ->
 
 
 def test_unknown_key_without_a_close_name_lists_the_valid_ones() -> None:
-    with pytest.raises(ConfigKeyError, match=r"safety\.zzzz: unknown key; valid keys: timeout_s, v_decel_m_s2"):
+    valid = r"collision_decelerate_m, .*\btimeout_s, .*, w_max_rad_s$"
+    with pytest.raises(ConfigKeyError, match=r"safety\.zzzz: unknown key; valid keys: " + valid):
         load_config({"safety": {"zzzz": 1}})
 
 

@@ -80,7 +80,7 @@ def test_simulate_cli_refuses_a_controller_of_another_world(tmp_path, capsys):
     assert "--controller" in err and err.count("\n") == 1
     assert main(["simulate", "--config", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "x")]) == 2
     assert "--config" in capsys.readouterr().err
-    assert main(["simulate", "--world", "greenhouse", "--perception", "color", "--out", str(tmp_path / "x")]) == 2
+    assert main(["simulate", "--world", "greenhouse", "--perception", "segmentation", "--out", str(tmp_path / "x")]) == 2
     assert "--perception" in capsys.readouterr().err
 
 
@@ -100,6 +100,6 @@ def test_simulate_mission_writes_the_mission_metrics(tmp_path, capsys):
     assert m["present"] == 2 and m["attempted"] >= 1 and m["harvested"] >= 1
     assert set(m) >= {"detected", "success_rate", "cycle_s_mean", "cycle_s_p95", "failures"}
     assert "Harvest mission" in (out / "report.md").read_text()
-    assert main(["simulate", "--world", "greenhouse", "--mission", "--perception", "color",
+    assert main(["simulate", "--world", "greenhouse", "--mission", "--perception", "segmentation",
                  "--out", str(tmp_path / "g")]) == 2
     assert "--perception" in capsys.readouterr().err

@@ -56,9 +56,11 @@ def test_evaluation_is_sane(result: dict) -> None:
     assert clear["n_fruit"] >= 3
     assert clear["precision"] >= 0.9 and clear["recall"] >= 0.6
     assert clear["centroid_px_median"] <= 3.0
-    assert clear["occlusion_measured"] < 0.05
+    # fruit behind other fruit (and the grove's branches) count as occluded at level 0 too (the ground truth's
+    # full silhouettes); the outer-canopy leaves of level 0.3 add to that
+    assert clear["occlusion_measured"] < 0.2
     occ = rows[(0.3, "color")]
-    assert occ["occlusion_measured"] > 0.1
+    assert occ["occlusion_measured"] > clear["occlusion_measured"] + 0.1
     assert occ["depth_error_pct_median"] < occ["depth_error_pct_median_without_fit"]
     seg = rows[(0.0, "segmentation")]
     assert seg["precision"] == 1.0 and seg["recall"] == 1.0
@@ -120,3 +122,63 @@ def test_detect_png_and_video(tmp_path: Path, grove_frame: np.ndarray, capsys: p
     assert _run(["perception", "detect", str(junk), "--out", str(tmp_path / "y")]) == 2
     err = capsys.readouterr().err.strip()
     assert "junk.png" in err and len(err.splitlines()) == 1
+
+
+ISSUE_KEYS = {"occlusion", "detector", "precision", "recall", "centroid_px_median", "centroid_px_p95",
+              "depth_error_pct_median", "depth_error_pct_median_without_fit"}
+
+
+def test_greenhouse_eval_has_the_issue_keys_finite_or_null() -> None:
+    res = evaluate_perception("greenhouse", 1, [0.0], seed=3)
+    assert {r["detector"] for r in res["levels"]} == {"color", "segmentation"}
+    for r in res["levels"]:
+        assert ISSUE_KEYS <= set(r)
+        for k in ISSUE_KEYS - {"detector"}:
+            assert r[k] is None or (isinstance(r[k], float) and math.isfinite(r[k]))
+    color = next(r for r in res["levels"] if r["detector"] == "color")
+    assert color["n_fruit"] >= 5 and color["recall_70"] >= 0.6 and color["precision"] >= 0.8, color  # a hard scene
+
+
+def test_ground_truth_silhouettes_count_fruit_behind_fruit_as_occluded() -> None:
+    sc = render_scene("greenhouse", 0.0, 3)
+    F = len(sc.visible_px)
+    assert sc.silhouette.shape == (F, *sc.owner.shape)
+    ious, behind = [], 0
+    for k in range(F):
+        own, sil = sc.owner == k, sc.silhouette[k]
+        if sil.sum() >= 100 and not sc.clipped[k]:
+            np.testing.assert_allclose(sc.centre_px[k], np.argwhere(sil)[:, ::-1].mean(0))
+            if own.sum() >= 0.97 * sil.sum():  # not hidden by another fruit: the exact outline is the render's
+                ious.append((own & sil).sum() / (own | sil).sum())
+            elif own.sum() < 0.8 * sil.sum():  # another fruit in front: occluded, although no leaf hides it
+                behind += 1
+                assert sc.fraction[k] < 0.85
+    assert len(ious) >= 3 and min(ious) > 0.95
+    assert behind >= 1
+    assert np.all(sc.fraction <= 1.0)
+
+
+def test_detect_directory_and_missing_camera(tmp_path: Path, grove_frame: np.ndarray,
+                                             capsys: pytest.CaptureFixture) -> None:
+    d = tmp_path / "pics"
+    d.mkdir()
+    for k in range(2):
+        cv2.imwrite(str(d / f"f{k}.png"), np.roll(grove_frame, 5 * k, axis=0)[..., ::-1])
+    (d / "notes.txt").write_text("not a picture")
+    out = tmp_path / "det"
+    assert _run(["perception", "detect", str(d), "--out", str(out)]) == 0
+    res = json.loads((out / "detections.json").read_text())
+    assert [Path(r["file"]).name for r in res["images"]] == ["f0.png", "f1.png"]
+    assert all(r["detections"] for r in res["images"])
+    capsys.readouterr()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _run(["perception", "detect", str(empty), "--out", str(tmp_path / "e")]) == 2
+    assert "empty" in capsys.readouterr().err
+    # no camera on this machine (index 63 is free everywhere): a clear one-line error naming the flag, exit 2
+    assert _run(["perception", "detect", "--camera", "63", "--out", str(tmp_path / "cam")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--camera" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "cam").exists()
+    assert _run(["perception", "detect", "--out", str(tmp_path / "none")]) == 2
+    assert "--camera" in capsys.readouterr().err

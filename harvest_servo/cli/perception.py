@@ -6,10 +6,12 @@ on your own fruit pictures.
   (also as ``metrics.json``, so that ``--out`` may be reused), ``DIR/report.md`` (a table per detector and the
   missed targets) and ``DIR/perception.png`` (recall, centroid error and depth error against the measured
   occlusion); ``--json`` prints the JSON.
-* ``perception detect FILE... --out DIR [--classes citrus|tomato] [--every K]``: the colour detector on PNG / JPEG
-  images or a video (anything imageio-ffmpeg reads: every ``K``-th frame); writes annotated images
-  (``<name>_det.png``), an annotated ``<name>_det.mp4`` per video, and ``detections.json`` (per image / frame:
-  centroid, area, axes, label, confidence, fitted).
+* ``perception detect [FILE|DIR...] [--camera N [--frames K]] --out DIR [--classes citrus|tomato] [--every K]``:
+  the colour detector on PNG / JPEG images, videos (anything imageio-ffmpeg reads: every ``K``-th frame), the
+  images and videos in a directory, or a camera device (``cv2.VideoCapture(N)``, ``--frames`` frames; a device
+  that cannot be opened is bad input, exit 2, naming ``--camera``); writes annotated images (``<name>_det.png``),
+  an annotated ``<name>_det.mp4`` per video (``camera<N>_det.mp4`` for the camera), and ``detections.json`` (per
+  image / frame: centroid, area, axes, label, confidence, fitted).
 """
 
 from __future__ import annotations
@@ -116,16 +118,44 @@ def _eval(ns: argparse.Namespace) -> int:
 
 
 def _check_files(files: list[str]) -> list[Path]:
+    """Image and video files; a directory stands for the images and videos directly in it (sorted by name)."""
     out = []
     for f in files:
         p = Path(f)
+        if p.is_dir():
+            inside = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in _VIDEO | _IMAGE)
+            if not inside:
+                raise CliInputError(f"argument FILE: directory {f!r} holds no image ({', '.join(sorted(_IMAGE))}) "
+                                    f"or video ({', '.join(sorted(_VIDEO))})")
+            out += inside
+            continue
         if not p.is_file():
-            raise CliInputError(f"argument FILE: {f!r} is not a readable file")
+            raise CliInputError(f"argument FILE: {f!r} is not a readable file or directory")
         if p.suffix.lower() not in _VIDEO | _IMAGE:
             raise CliInputError(f"argument FILE: {f!r} is neither an image ({', '.join(sorted(_IMAGE))}) nor a "
                                 f"video ({', '.join(sorted(_VIDEO))})")
         out.append(p)
     return out
+
+
+def _open_camera(index: int) -> Any:
+    """``cv2.VideoCapture(index)`` that delivers a frame; :class:`CliInputError` naming ``--camera`` otherwise."""
+    import cv2
+
+    log = cv2.utils.logging
+    level = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_SILENT)  # OpenCV's own warnings for a missing device: the error below says it
+    try:
+        cap = cv2.VideoCapture(int(index))
+        ok = bool(cap.isOpened())
+        frame = cap.read()[1] if ok else None
+    finally:
+        log.setLogLevel(level)
+    if not ok or frame is None:
+        cap.release()
+        raise CliInputError(f"argument --camera: camera device {index} cannot be opened (no such device, or it "
+                            "delivers no frame); give an existing device index, or image / video files instead")
+    return cap, frame
 
 
 def _blob_record(b: Any) -> dict[str, Any]:
@@ -155,18 +185,22 @@ def _annotate(rgb: Any, blobs: list[Any]) -> Any:
 
 
 def _detect(ns: argparse.Namespace) -> int:
+    if not ns.files and ns.camera is None:
+        raise CliInputError("argument FILE: give image / video files or a directory, or --camera N")
     files = _check_files(ns.files)
     import cv2
 
     from harvest_servo.perception.color_detector import (
         CITRUS_RIPE,
+        FOLIAGE,
+        STEM,
         TOMATO_RIPE,
         TOMATO_UNRIPE,
         ColorDetector,
     )
 
     classes = (CITRUS_RIPE,) if ns.classes == "citrus" else (TOMATO_RIPE, TOMATO_UNRIPE)
-    det = ColorDetector(classes=classes)
+    det = ColorDetector(classes=classes, occluders=(FOLIAGE, STEM))
     images = []
     for p in files:  # read the images first: an unreadable one is bad input (exit 2) before any output
         if p.suffix.lower() in _IMAGE:
@@ -176,8 +210,19 @@ def _detect(ns: argparse.Namespace) -> int:
             images.append((p, bgr[..., ::-1].copy()))
         else:
             images.append((p, None))
+    camera = _open_camera(ns.camera) if ns.camera is not None else None
     records: list[dict[str, Any]] = []
     n_found = 0
+
+    def frame_record(tmp: Path, writer: Any, rgb: Any, source: str, i: int) -> None:
+        nonlocal n_found
+        blobs = det.blobs(rgb)
+        n_found += len(blobs)
+        writer.append_data(_annotate(rgb, blobs)[..., ::-1])
+        records.append({"file": source, "frame": i, "detections": [_blob_record(b) for b in blobs]})
+
+    import imageio.v2 as imageio
+
     with staged_output("--out", ns.out) as tmp:
         for p, rgb in images:
             if rgb is not None:
@@ -186,8 +231,6 @@ def _detect(ns: argparse.Namespace) -> int:
                 cv2.imwrite(str(tmp / f"{p.stem}_det.png"), _annotate(rgb, blobs))
                 records.append({"file": str(p), "frame": None, "detections": [_blob_record(b) for b in blobs]})
                 continue
-            import imageio.v2 as imageio
-
             try:
                 reader = imageio.get_reader(str(p), "ffmpeg")
                 fps = float(reader.get_meta_data().get("fps", 10.0) or 10.0)
@@ -197,16 +240,25 @@ def _detect(ns: argparse.Namespace) -> int:
                                         macro_block_size=1)
             try:
                 for i, frame in enumerate(reader):
-                    if i % ns.every:
-                        continue
-                    rgb = frame[..., :3].copy()
-                    blobs = det.blobs(rgb)
-                    n_found += len(blobs)
-                    writer.append_data(_annotate(rgb, blobs)[..., ::-1])
-                    records.append({"file": str(p), "frame": i, "detections": [_blob_record(b) for b in blobs]})
+                    if i % ns.every == 0:
+                        frame_record(tmp, writer, frame[..., :3].copy(), str(p), i)
             finally:
                 writer.close()
                 reader.close()
+        if camera is not None:
+            cap, first = camera
+            writer = imageio.get_writer(str(tmp / f"camera{ns.camera}_det.mp4"), fps=10.0, macro_block_size=1)
+            try:
+                bgr, i = first, 0
+                while bgr is not None and i < ns.frames * ns.every:
+                    if i % ns.every == 0:
+                        frame_record(tmp, writer, bgr[..., ::-1].copy(), f"camera:{ns.camera}", i)
+                    i += 1
+                    ok, bgr = cap.read()
+                    bgr = bgr if ok else None
+            finally:
+                writer.close()
+                cap.release()
         (tmp / "detections.json").write_text(json.dumps({"classes": ns.classes, "images": records}, indent=2,
                                                         allow_nan=False))
         (tmp / "metrics.json").write_text(json.dumps({"n_images": len(records), "n_detections": n_found}))
@@ -230,7 +282,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="print the JSON result")
     e.set_defaults(func=_eval)
     d = ps.add_parser("detect", help="the colour detector on image or video files", description=__doc__)
-    d.add_argument("files", nargs="+", metavar="FILE", help="PNG / JPEG images or a video (MP4, ...)")
+    d.add_argument("files", nargs="*", metavar="FILE",
+                   help="PNG / JPEG images, videos (MP4, ...) or directories of them")
+    add_number(d, "--camera", lo=0, hi=63, integer=True, default=None,
+               help="also read frames from this camera device (cv2.VideoCapture index)")
+    add_number(d, "--frames", lo=1, hi=100000, integer=True, default=30, help="--camera: frames to process")
     add_out(d, what="annotated images and detections.json")
     d.add_argument("--classes", choices=("citrus", "tomato"), default="citrus",
                    help="colour classes: citrus (orange) or tomato (red ripe, green unripe)")

@@ -15,6 +15,9 @@ if TYPE_CHECKING:
     from harvest_servo.config.schema import RunConfig
 
 CONTROLLERS = {"citrus": ("robust_citrus", "nonrobust_citrus"), "greenhouse": ("dual_camera_ibvs",)}
+#: --perception per world: citrus colour / rendered segmentation; greenhouse colour from pixels / the seed's
+#: confidence model on the rendered views (``perception.tomato_pixels.TomatoPerception``).
+PERCEPTIONS = {"citrus": ("color", "segmentation"), "greenhouse": ("color", "model")}
 
 
 def _config(ns: argparse.Namespace) -> RunConfig:
@@ -31,20 +34,21 @@ def _config(ns: argparse.Namespace) -> RunConfig:
 
 def _simulate(ns: argparse.Namespace) -> int:
     valid = CONTROLLERS[ns.world]
+    ns.controller = ns.controller.replace("-", "_")  # dual-camera-ibvs == dual_camera_ibvs
     if ns.controller not in valid:
         raise CliInputError(f"argument --controller: {ns.controller!r} does not run in the {ns.world} world; "
                             f"choose one of {list(valid)}")
     cfg = _config(ns)
     from harvest_servo.runs.simulation import write_simulation
 
+    valid_perception = PERCEPTIONS[ns.world]
+    if ns.perception is not None and ns.perception not in valid_perception:
+        raise CliInputError(f"argument --perception: {ns.perception!r} does not run in the {ns.world} world; "
+                            f"choose one of {list(valid_perception)}")
     if ns.mission:
         if ns.world == "greenhouse":
-            if ns.perception is not None:
-                raise CliInputError("argument --perception: the greenhouse uses the seed's detector model")
             return _mission_greenhouse(ns, cfg)
         return _mission(ns, cfg)
-    if ns.perception is not None and ns.world != "citrus":
-        raise CliInputError("argument --perception: the detector choice applies to the citrus world for now")
     with staged_output("--out", ns.out) as tmp:
         if ns.world == "citrus":
             from harvest_servo.runs.simulate_citrus import CitrusSimulation, simulate_citrus
@@ -56,13 +60,15 @@ def _simulate(ns: argparse.Namespace) -> int:
                                    wind=not ns.no_wind, seed=ns.seed, perception=ns.perception or "segmentation")
             result = simulate_citrus(sim, progress=not ns.no_progress)
         else:
+            from harvest_servo.perception.tomato_pixels import TomatoPerception
             from harvest_servo.runs.simulate_greenhouse import simulate_greenhouse
             from harvest_servo.worlds.mj.greenhouse import GreenhouseParams
 
             result = simulate_greenhouse(params=GreenhouseParams(seed=ns.scene_seed), n_events=ns.fruits,
                                          seed=ns.seed, gain=cfg.controller.ibvs.dual_camera_gain,
                                          max_iterations=cfg.controller.ibvs.dual_camera_max_iterations,
-                                         video=not ns.no_video)
+                                         video=not ns.no_video,
+                                         perception=TomatoPerception(ns.perception or "model"))
         files = write_simulation(result, tmp)
     m = result.metrics()
     print(f"{result.controller} in the {result.world}: {m['n_reached']} of {m['n_fruits']} fruit reached, "
@@ -79,6 +85,7 @@ def _mission_greenhouse(ns: argparse.Namespace, cfg: RunConfig) -> int:
     import json
 
     from harvest_servo.experiments.contract import jsonable
+    from harvest_servo.perception.tomato_pixels import TomatoPerception
     from harvest_servo.runs.mission_greenhouse import run_greenhouse_mission
     from harvest_servo.runs.simulation import write_simulation
     from harvest_servo.worlds.mj.greenhouse import GreenhouseParams
@@ -87,14 +94,17 @@ def _mission_greenhouse(ns: argparse.Namespace, cfg: RunConfig) -> int:
         result, m = run_greenhouse_mission(GreenhouseParams(seed=ns.scene_seed), seed=ns.seed,
                                            gain=cfg.controller.ibvs.dual_camera_gain,
                                            max_iterations=cfg.controller.ibvs.dual_camera_max_iterations,
-                                           video=not ns.no_video)
+                                           video=not ns.no_video,
+                                           perception=TomatoPerception(ns.perception or "color"))
         files = write_simulation(result, tmp)
         metrics = json.loads((tmp / "metrics.json").read_text())
         metrics["mission"] = m
+        metrics["perception"] = result.settings["perception"]
         (tmp / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=1, allow_nan=False) + "\n")
         with open(tmp / "report.md", "a") as f:
             f.write("\n## Mission\n\n" + "\n".join(f"- {k}: {v}" for k, v in m.items()) + "\n")
-    print(f"harvest mission ({ns.controller}): present {m['present']}, detected {m['detected']}, attempted "
+    print(f"harvest mission ({ns.controller}, perception {result.settings['perception']}): present "
+          f"{m['present']}, detected {m['detected']}, attempted "
           f"{m['attempted']}, harvested {m['harvested']}; failures {m['failures'] or 'none'}")
     print(f"wrote {len(files)} files to {ns.out}/ (see report.md)")
     return 0
@@ -125,8 +135,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                        description=__doc__)
     p.add_argument("--world", choices=sorted(CONTROLLERS), default="citrus", help="the MuJoCo world")
     p.add_argument("--controller", default=None, metavar="NAME",
-                   help="robust_citrus or nonrobust_citrus (citrus), dual_camera_ibvs (greenhouse); default: the "
-                        "world's first")
+                   help="robust_citrus or nonrobust_citrus (citrus), dual_camera_ibvs (greenhouse; also spelt "
+                        "dual-camera-ibvs); default: the world's first")
     p.add_argument("--config", default=None, metavar="FILE",
                    help="a run configuration (YAML) for the gains, switching and limits (default: the "
                         "mehta2016-panda / wang preset)")
@@ -145,10 +155,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--mission", action="store_true",
                    help="the whole harvest: citrus (survey, map, order, approach, grip, detach, retrieve, drop per "
                         "fruit) instead of one approach per fruit; greenhouse: events until no ripe target is left")
-    p.add_argument("--perception", choices=("color", "segmentation"), default=None,
+    p.add_argument("--perception", choices=("color", "model", "segmentation"), default=None,
                    help="citrus: the detector of the approach's cameras (and of the mission's survey): colour from "
                         "pixels, or the rendered segmentation (default: segmentation for the approaches, color with "
-                        "--mission)")
+                        "--mission); greenhouse: colour from pixels, or the seed's confidence model on the rendered "
+                        "views (default: model for the events, color with --mission)")
     p.add_argument("--prescribed", action="store_true",
                    help="citrus: the fruit follow the seed's sway (53)-(54) (mocap) instead of their stems' physics")
     add_no_progress(p)

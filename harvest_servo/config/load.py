@@ -226,8 +226,109 @@ def _path(loc: Sequence[Any]) -> str:
     return ".".join(str(x) for x in loc)
 
 
+# --- faults ------------------------------------------------------------------------------------------------------
+#: faults of a camera's detections (they need an image: not the citrus seed_bias localiser)
+_IMAGE_FAULTS = ("detection_dropout", "dropout_bursts", "pixel_outliers", "wrong_target", "depth_error",
+                 "fruit_leaves_view")
+_TYPE_WANTS = {"int": "an integer", "flo": "a number", "boo": "true or false", "str": "a string"}
+
+
+def _fault_field_interval(field: Any, rest: Sequence[Any]) -> str | None:
+    """The valid interval of a fault section's field, or of the element ``rest`` of a tuple field."""
+    if field is None:
+        return None
+    if not rest:
+        return _interval(field)
+    args = get_args(_unwrap(field.annotation))
+    if not args or not isinstance(rest[0], int) or rest[0] >= len(args):
+        return None
+    meta = get_args(args[rest[0]])[1:]
+    return _interval(meta[0]) if meta and hasattr(meta[0], "metadata") else None
+
+
+def _fault_message(err: Mapping[str, Any]) -> tuple[str, str]:
+    """A validation problem under ``faults``: the key is ``faults[i].field`` (``faults[i].kind`` for the kind)."""
+    from harvest_servo.config.schema import FAULT_SECTIONS, MAX_FAULTS
+
+    loc = tuple(err["loc"])
+    kind, ctx, got = err["type"], err.get("ctx") or {}, _fmt(err.get("input"))
+    kinds = sorted(FAULT_SECTIONS)
+    if len(loc) == 1:
+        if kind == "too_long":
+            return "faults", f"at most {MAX_FAULTS} faults, got {len(err.get('input') or ())}"
+        return "faults", f"must be a list of fault sections (each a mapping with a kind), got {got}"
+    at = f"faults[{loc[1]}]"
+    if len(loc) == 2:
+        if kind == "union_tag_invalid":
+            return f"{at}.kind", f"must be one of {kinds}, got {ctx.get('tag')!r}"
+        if kind == "union_tag_not_found":
+            return f"{at}.kind", f"missing; every fault names its kind, one of {kinds}"
+        return at, f"must be a section (a mapping with a kind), got {got}"
+    model = FAULT_SECTIONS.get(str(loc[2]))
+    name, rest = (loc[3], loc[4:]) if len(loc) > 3 else ("", ())
+    path = f"{at}.{name}" + "".join(f"[{x}]" for x in rest)
+    field = model.model_fields.get(str(name)) if model is not None else None
+    rng = _fault_field_interval(field, rest)
+    if kind == "extra_forbidden":
+        names = sorted(n for n in (model.model_fields if model is not None else {}) if n != "kind")
+        close = difflib.get_close_matches(str(name), names, n=1, cutoff=0.5)
+        hint = f"did you mean {close[0]}?" if close else f"valid keys of a {loc[2]} fault: {', '.join(names)}"
+        return path, f"unknown key; {hint}"
+    if kind in ("missing", "too_long", "too_short") and rest:
+        n = len(get_args(_unwrap(field.annotation))) if field is not None else 0
+        return f"{at}.{name}", f"must have exactly {n} entries, got {_fmt(err.get('input'))}"
+    if kind in ("too_long", "too_short") and field is not None:
+        return path, f"must have exactly {len(get_args(_unwrap(field.annotation)))} entries, got {got}"
+    if kind == "missing":
+        return path, f"missing; a {loc[2]} fault needs it{' (' + rng + ')' if rng else ''}"
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        if rng is None:
+            op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
+            rng = f"{op} {_bound(next(iter(ctx.values())))}"
+        return path, f"must be {rng}, got {got}"
+    if kind == "finite_number":
+        return path, f"must be a finite number{' ' + rng if rng else ''}, got {got}"
+    if kind == "literal_error":
+        return path, f"must be one of {ctx.get('expected')}, got {got}"
+    if kind == "string_pattern_mismatch":
+        return path, f"a name must start with a letter or _ and hold only letters, digits, _ and -, got {got}"
+    if kind[:3] in _TYPE_WANTS and kind.endswith(("_parsing", "_type", "_from_float")):
+        return path, f"must be {_TYPE_WANTS[kind[:3]]}{' ' + rng if rng else ''}, got {got}"
+    msg = str(err.get("msg", kind)).removeprefix("Value error, ")
+    return path, f"{msg[:1].lower() + msg[1:]}, got {got}"
+
+
+def fault_problems(cfg: RunConfig) -> list[tuple[str, str]]:
+    """Faults that cannot act in ``cfg``'s world, each named ``faults[i].kind`` (the kinds the world supports and
+    the worlds the fault supports) or ``faults[i].camera`` (the cameras it may act on there)."""
+    from harvest_servo.config.schema import FAULT_SECTIONS, fault_camera
+
+    world = cfg.world.kind
+    problems = []
+    for i, sec in enumerate(cfg.faults):
+        kind = getattr(sec, "kind", type(sec).__name__)
+        if world not in sec.worlds:
+            here = sorted(k for k, c in FAULT_SECTIONS.items() if world in c.worlds)
+            problems.append((f"faults[{i}].kind", f"{kind!r} does not apply to world {world!r}; it applies to "
+                                                  f"{list(sec.worlds)}; {world!r} supports {here}"))
+            continue
+        cam = fault_camera(sec, world)
+        allowed = sec.cameras.get(world, ())
+        if sec.cameras and cam not in allowed:
+            problems.append((f"faults[{i}].camera", f"{kind!r} acts on one of {list(allowed)} in world {world!r}, "
+                                                    f"got {cam!r}"))
+        elif (world == "citrus_kinematic" and cam == "fixed" and kind in _IMAGE_FAULTS
+              and cfg.estimator.fixed_camera_source != "fixed_camera"):
+            problems.append((f"faults[{i}].camera", f"{kind!r} on the fixed camera needs "
+                                                    "estimator.fixed_camera_source = 'fixed_camera' (with "
+                                                    "'seed_bias' the fixed camera delivers no image)"))
+    return problems
+
+
 def _message(err: Mapping[str, Any]) -> tuple[str, str]:
     loc = tuple(err["loc"])
+    if loc[:1] == ("faults",):
+        return _fault_message(err)
     kind = err["type"]
     ctx = err.get("ctx") or {}
     got = _fmt(err.get("input"))
@@ -262,8 +363,6 @@ def _message(err: Mapping[str, Any]) -> tuple[str, str]:
         return _path(loc), f"must be a finite number{' ' + rng if rng else ''}, got {got}"
     if kind == "literal_error":
         return _path(loc), f"must be one of {ctx.get('expected')}, got {got}"
-    if kind == "too_long" and loc and loc[-1] == "faults":
-        return _path(loc), f"no fault kinds are supported yet; must be an empty list, got {got}"
     if kind in ("int_parsing", "int_from_float", "float_parsing", "bool_parsing", "int_type", "float_type",
                 "bool_type", "string_type"):
         want = {"int": "an integer", "flo": "a number", "boo": "true or false", "str": "a string"}[kind[:3]]
@@ -299,7 +398,7 @@ def consistency_problems(cfg: RunConfig) -> list[tuple[str, str]]:
         if not _multiple(cam.rate_hz, phys):
             problems.append((f"cameras.{name}.rate_hz", f"the camera period 1/{_bound(cam.rate_hz)} s must be an "
                                                         f"integer multiple of the physics step 1/{_bound(phys)} s"))
-    if cfg.controller.kind in ("robust_citrus", "nonrobust_citrus"):
+    if cfg.controller.kind in ("robust_citrus", "nonrobust_citrus", "predictive_robust", "fruit_ibvs", "fruit_pbvs"):
         z_d = cfg.controller.switching.z_d_mm / 1000.0
         lo, hi = cfg.estimator.depth_range_m
         z_inf = z_d / cfg.controller.gains.alpha
@@ -307,6 +406,7 @@ def consistency_problems(cfg: RunConfig) -> list[tuple[str, str]]:
             problems.append(("controller.switching.z_d_mm",
                              f"z_d = {_bound(z_d)} m and z_d / alpha = {_bound(z_inf)} m must lie in "
                              f"estimator.depth_range_m = [{_bound(lo)}, {_bound(hi)}] m"))
+    problems.extend(fault_problems(cfg))
     return problems
 
 
@@ -368,6 +468,7 @@ __all__ = [
     "ConfigKeyError",
     "apply_overrides",
     "consistency_problems",
+    "fault_problems",
     "from_yaml",
     "load_config",
     "parse_override",

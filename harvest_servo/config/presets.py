@@ -30,7 +30,9 @@ from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.config.load import ConfigKeyError, load_config
 from harvest_servo.config.schema import CameraSection, PoseSection, RunConfig
 from harvest_servo.control.gains import RobustGains
+from harvest_servo.control.predictive_robust import PredictiveRobustGains
 from harvest_servo.control.rotate_then_translate import SwitchingConfig
+from harvest_servo.estimation.sway_predictor import SwayModel
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.so3 import project_to_so3
 from harvest_servo.safety.limits import TwistLimits
@@ -241,6 +243,25 @@ def to_robust_gains(cfg: RunConfig) -> RobustGains:
     return gains.non_robust() if cfg.controller.kind == "nonrobust_citrus" else gains
 
 
+def to_predictive_gains(cfg: RunConfig) -> PredictiveRobustGains:
+    """``controller.predictive`` (SI; ``actuation_delay_ms`` and ``fixed_sigma_mm`` converted) with ``alpha`` and
+    ``w`` (mm -> m) of ``controller.gains`` and the hand camera's pixel noise -> :class:`PredictiveRobustGains`."""
+    p, g = cfg.controller.predictive, cfg.controller.gains
+    noise = cfg.cameras["hand"].pixel_noise_px if "hand" in cfg.cameras else 1.0
+    return PredictiveRobustGains(
+        k_w=p.k_w, gamma_w=p.gamma_w, k_lateral=p.k_lateral, k_depth=p.k_depth, gamma_lateral=p.gamma_lateral_m_s,
+        gamma_depth=p.gamma_depth_m_s, robust_fraction=p.robust_fraction, max_loop_gain=p.max_loop_gain,
+        alpha=g.alpha, w=_mm(g.w_mm_per_s_px2), v_approach_max=p.v_approach_max_m_s,
+        actuation_delay_s=_mm(p.actuation_delay_ms), offset_gain=p.offset_gain, hand_sigma_px=max(noise, 0.1),
+        fixed_sigma_m=_mm(p.fixed_sigma_mm), handover_s=p.handover_s, coast_s=p.coast_s)
+
+
+def to_sway_model(cfg: RunConfig) -> SwayModel:
+    """``controller.predictive``'s prior frequency and band -> :class:`SwayModel` (the other fields its defaults)."""
+    p = cfg.controller.predictive
+    return SwayModel(omega0_rad_s=p.omega0_rad_s, omega_bounds_rad_s=tuple(p.omega_bounds_rad_s))
+
+
 def to_camera(cfg: RunConfig, name: str) -> PinholeCamera:
     """``cameras.<name>`` intrinsics and distortion -> :class:`PinholeCamera` (px)."""
     c = camera_section(cfg, name)
@@ -345,8 +366,10 @@ __all__ = [
     "to_fruit",
     "to_limits",
     "to_pose",
+    "to_predictive_gains",
     "to_robust_gains",
     "to_sway",
+    "to_sway_model",
     "to_switching",
     "to_visp_kwargs",
 ]

@@ -15,13 +15,14 @@ path (``controller.gains.k_omega``) rather than a library field; the library typ
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator, model_validator
 
 WorldKind = Literal["citrus_kinematic", "tomato_kinematic", "visp_free_camera"]
 RobotKind = Literal["free_flyer", "panda", "scara"]
-ControllerKind = Literal["robust_citrus", "nonrobust_citrus", "dual_camera_ibvs", "classic_ibvs", "pbvs"]
+ControllerKind = Literal["robust_citrus", "nonrobust_citrus", "dual_camera_ibvs", "classic_ibvs", "pbvs",
+                         "predictive_robust", "fruit_ibvs", "fruit_pbvs"]
 FixedCameraSource = Literal["seed_bias", "fixed_camera"]
 PoseFrame = Literal["base", "end_effector"]
 Interaction = Literal["current", "desired", "mean"]
@@ -250,29 +251,362 @@ class IbvsSection(Section):
     dual_camera_max_iterations: Int = Field(10, ge=1, le=10_000)
 
 
+class PredictiveSection(Section):
+    """Our sway-predictive continuous robust controller (:mod:`harvest_servo.control.predictive_robust`; SI units,
+    as :class:`~harvest_servo.control.predictive_robust.PredictiveRobustGains`); ``alpha``, ``w`` and the switching
+    are those of ``controller.gains`` / ``controller.switching``. ``omega0_rad_s`` and ``omega_bounds_rad_s`` set
+    the sway predictor's prior frequency and the band it identifies the frequency in
+    (:class:`~harvest_servo.estimation.sway_predictor.SwayModel`)."""
+
+    k_w: float = Field(12.0, gt=0.0, le=1e4)  # 1/s
+    gamma_w: float = Field(0.5, ge=0.0, le=1e4)  # rad/s
+    k_lateral: float = Field(12.0, gt=0.0, le=1e4)  # 1/s
+    k_depth: float = Field(6.0, gt=0.0, le=1e4)  # 1/s
+    gamma_lateral_m_s: float = Field(0.05, ge=0.0, le=1e3)
+    gamma_depth_m_s: float = Field(0.05, ge=0.0, le=1e3)
+    robust_fraction: float = Field(0.2, gt=0.0, lt=1.0)
+    max_loop_gain: float = Field(0.7, gt=0.0, lt=1.0)
+    v_approach_max_m_s: float = Field(3.0, gt=0.0, le=100.0)
+    actuation_delay_ms: float = Field(0.0, ge=0.0, le=10_000.0)
+    offset_gain: float = Field(0.1, ge=0.0, le=1.0)
+    fixed_sigma_mm: float = Field(10.0, gt=0.0, le=1e4)
+    handover_s: float = Field(0.3, ge=0.0, le=1e3)
+    coast_s: float = Field(0.3, ge=0.0, le=1e3)
+    omega0_rad_s: float = Field(5.0, gt=0.0, le=1e4)
+    omega_bounds_rad_s: tuple[Annotated[float, Field(gt=0.0, le=1e4)], Annotated[float, Field(gt=0.0, le=1e4)]] = (
+        0.5, 40.0)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> PredictiveSection:
+        lo, hi = self.omega_bounds_rad_s
+        if not lo < hi:
+            raise ValueError(f"omega_bounds_rad_s must satisfy min < max, got {[lo, hi]}")
+        if not lo <= self.omega0_rad_s <= hi:
+            raise ValueError(f"omega0_rad_s = {self.omega0_rad_s:g} must lie in omega_bounds_rad_s {[lo, hi]}")
+        if not self.robust_fraction < self.max_loop_gain:
+            raise ValueError(f"robust_fraction = {self.robust_fraction:g} must be < max_loop_gain = "
+                             f"{self.max_loop_gain:g}")
+        return self
+
+
 class ControllerSection(Section):
-    """The law and its parameters; ``gains``/``switching`` serve the citrus laws, ``ibvs`` the image-based ones."""
+    """The law and its parameters; ``gains``/``switching`` serve the citrus laws (and ``predictive`` ours, with
+    ``gains.alpha``, ``gains.w_mm_per_s_px2`` and ``switching``), ``ibvs`` the image-based ones."""
 
     kind: ControllerKind = "robust_citrus"
     rate_hz: float = Field(1000.0, gt=0.0, le=1e5)
     gains: RobustGainsSection = RobustGainsSection()
     switching: SwitchingSection = SwitchingSection()
     ibvs: IbvsSection = IbvsSection()
+    predictive: PredictiveSection = PredictiveSection()
 
 
 # --- safety, faults, run -------------------------------------------------------------------------------------------
 class SafetySection(Section):
-    """Twist limits (:class:`TwistLimits`, SI): speed (m/s), angular rate (rad/s), halt decelerations, staleness."""
+    """Twist limits (:class:`TwistLimits`, SI): speed (m/s), angular rate (rad/s), halt decelerations, staleness.
+
+    The completed safety (:mod:`harvest_servo.safety.servo_safety`; each part off, ``None``, by default so the
+    presets' numbers are unchanged): twist acceleration limits (m/s^2, rad/s^2); the singularity rule on the arm
+    Jacobian's condition number (decelerate above ``singularity_lower``, halt at ``singularity_hard_stop``;
+    ``singularity_leaving_multiplier`` ``None`` lets a twist that moves away go unscaled, MoveIt uses 2); the
+    collision rule (decelerate below ``collision_decelerate_m``, halt at ``collision_halt_m``, m); feature loss
+    (hold ``feature_hold_s``, then back off at ``feature_backoff_speed_m_s`` for up to
+    ``feature_backoff_distance_m`` and search, abort after ``feature_abort_s`` s or ``feature_abort_frames``)."""
 
     v_max_m_s: float = Field(0.5, gt=0.0, le=100.0)
     w_max_rad_s: float = Field(1.0, gt=0.0, le=100.0)
     v_decel_m_s2: float = Field(2.0, gt=0.0, le=1e4)
     w_decel_rad_s2: float = Field(4.0, gt=0.0, le=1e4)
     timeout_s: float = Field(0.5, gt=0.0, le=3600.0)
+    v_accel_max_m_s2: float | None = Field(None, gt=0.0, le=1e4)
+    w_accel_max_rad_s2: float | None = Field(None, gt=0.0, le=1e4)
+    singularity_lower: float | None = Field(None, ge=1.0, le=1e12)
+    singularity_hard_stop: float = Field(30.0, ge=1.0, le=1e12)
+    singularity_leaving_multiplier: float | None = Field(None, ge=1.0, le=1e12)
+    collision_decelerate_m: float | None = Field(None, gt=0.0, le=10.0)
+    collision_halt_m: float = Field(0.02, ge=0.0, le=10.0)
+    feature_hold_s: float | None = Field(None, ge=0.0, le=3600.0)
+    feature_abort_s: float = Field(5.0, gt=0.0, le=86_400.0)
+    feature_abort_frames: Int | None = Field(None, ge=1, le=10**9)
+    feature_backoff_speed_m_s: float = Field(0.05, ge=0.0, le=1.0)
+    feature_backoff_distance_m: float = Field(0.15, ge=0.0, le=2.0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SafetySection:
+        if self.singularity_lower is not None and not self.singularity_hard_stop > self.singularity_lower:
+            raise ValueError(f"singularity_hard_stop = {self.singularity_hard_stop:g} must exceed "
+                             f"singularity_lower = {self.singularity_lower:g}")
+        if self.collision_decelerate_m is not None and not self.collision_halt_m < self.collision_decelerate_m:
+            raise ValueError(f"collision_halt_m = {self.collision_halt_m:g} must be below "
+                             f"collision_decelerate_m = {self.collision_decelerate_m:g}")
+        if self.feature_hold_s is not None and not self.feature_abort_s > self.feature_hold_s:
+            raise ValueError(f"feature_abort_s = {self.feature_abort_s:g} must exceed "
+                             f"feature_hold_s = {self.feature_hold_s:g}")
+        return self
+
+
+# --- faults (issue 10) ---------------------------------------------------------------------------------------------
+CITRUS, TOMATO = "citrus_kinematic", "tomato_kinematic"
+CameraName = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$", max_length=64)]
+Probability = Annotated[float, Field(ge=0.0, le=1.0)]
+#: gravity (m/s^2) of the pendulum frequency sqrt(g / r) a gust swings the fruit at by default
+GRAVITY_M_S2 = 9.81
+
+
+class FaultSection(Section):
+    """Base of the fault sections (``faults:`` is a list of them, picked by ``kind``). ``worlds``: the world kinds
+    the fault applies to; ``cameras``: the cameras it may name per world (empty: it names none);
+    ``default_camera``: the camera it acts on when ``camera`` is not given."""
+
+    worlds: ClassVar[tuple[str, ...]] = (CITRUS,)
+    cameras: ClassVar[dict[str, tuple[str, ...]]] = {}
+    default_camera: ClassVar[dict[str, str]] = {}
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        """The fault model (:mod:`harvest_servo.faults`, SI) of this section; ``camera`` is the stage camera."""
+        raise NotImplementedError
+
+
+class CameraFaultSection(FaultSection):
+    """A fault of one camera's frames or detections; ``camera`` is a key of ``cameras`` (default: the servoing
+    camera, ``hand`` in the citrus world, ``eih`` in the tomato world)."""
+
+    camera: CameraName | None = None
+    cameras: ClassVar[dict[str, tuple[str, ...]]] = {CITRUS: ("hand", "fixed"), TOMATO: ("eth", "eih")}
+    default_camera: ClassVar[dict[str, str]] = {CITRUS: "hand", TOMATO: "eih"}
+
+
+class DetectionDropoutSection(CameraFaultSection):
+    """Every detection of a frame missing with ``probability`` (per frame)."""
+
+    kind: Literal["detection_dropout"]
+    probability: Probability
+    worlds: ClassVar[tuple[str, ...]] = (CITRUS, TOMATO)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import DetectionDropout
+
+        return DetectionDropout(self.probability, camera=str(camera))
+
+
+class DropoutBurstsSection(CameraFaultSection):
+    """Bursts of missing frames starting at ``rate_hz`` (Poisson), ``mean_length_frames`` long (geometric)."""
+
+    kind: Literal["dropout_bursts"]
+    rate_hz: float = Field(ge=0.0, le=1e4)
+    mean_length_frames: float = Field(ge=1.0, le=1e6)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import DropoutBursts
+
+        return DropoutBursts(self.rate_hz, self.mean_length_frames, camera=str(camera))
+
+
+class PixelOutliersSection(CameraFaultSection):
+    """A detection's centroid moved by ``magnitude_px`` with ``probability``."""
+
+    kind: Literal["pixel_outliers"]
+    probability: Probability
+    magnitude_px: float = Field(50.0, gt=0.0, le=1e5)
+    worlds: ClassVar[tuple[str, ...]] = (CITRUS, TOMATO)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import PixelOutliers
+
+        return PixelOutliers(self.probability, self.magnitude_px, camera=str(camera))
+
+
+class WrongTargetSection(CameraFaultSection):
+    """With ``probability``, the detection of another fruit or a distractor ``offset_px`` away."""
+
+    kind: Literal["wrong_target"]
+    probability: Probability
+    offset_px: float = Field(60.0, gt=0.0, le=1e5)
+    worlds: ClassVar[tuple[str, ...]] = (CITRUS, TOMATO)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import WrongTarget
+
+        return WrongTarget(self.probability, self.offset_px, camera=str(camera))
+
+
+class DepthErrorSection(CameraFaultSection):
+    """Depth inputs (a depth read-out, the silhouette area) wrong by ``1 + bias_fraction + noise_fraction n``."""
+
+    kind: Literal["depth_error"]
+    bias_fraction: float = Field(0.0, ge=-0.9, le=10.0)
+    noise_fraction: float = Field(0.0, ge=0.0, le=10.0)
+    worlds: ClassVar[tuple[str, ...]] = (CITRUS, TOMATO)
+    default_camera: ClassVar[dict[str, str]] = {CITRUS: "hand", TOMATO: "eth"}
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import DepthError
+
+        return DepthError(self.bias_fraction, self.noise_fraction, camera=str(camera))
+
+
+class CameraLatencySection(CameraFaultSection):
+    """Extra latency (ms) plus jitter ``jitter_ms u``, ``u ~ U(0, 1)``; ``drop_older`` out-of-order frames."""
+
+    kind: Literal["camera_latency"]
+    latency_ms: float = Field(ge=0.0, le=10_000.0)
+    jitter_ms: float = Field(0.0, ge=0.0, le=10_000.0)
+    drop_older: bool = True
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import CameraLatency
+
+        return CameraLatency(self.latency_ms / 1000.0, self.jitter_ms / 1000.0, self.drop_older, camera=str(camera))
+
+
+class FrozenFramesSection(CameraFaultSection):
+    """Freezes start with ``probability`` per frame and repeat the previous frame ``length_frames`` times, with its
+    old stamp or (``restamp``) a new one."""
+
+    kind: Literal["frozen_frames"]
+    probability: Probability
+    length_frames: Int = Field(1, ge=1, le=1_000_000)
+    restamp: bool = False
+    worlds: ClassVar[tuple[str, ...]] = (CITRUS, TOMATO)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import FrozenFrames
+
+        return FrozenFrames(self.probability, self.length_frames, self.restamp, camera=str(camera))
+
+
+class CalibrationOffsetSection(CameraFaultSection):
+    """The fixed (citrus) / ETH (tomato) camera's true pose differs from the believed one (the Wang dislocation):
+    ``R_true = exp(rotation_deg) R``, ``t_true = t + translation_mm`` (rotation vector in degrees, base frame)."""
+
+    kind: Literal["calibration_offset"]
+    rotation_deg: tuple[Annotated[float, Field(ge=-180.0, le=180.0)], Annotated[float, Field(ge=-180.0, le=180.0)],
+                        Annotated[float, Field(ge=-180.0, le=180.0)]] = (0.0, 0.0, 0.0)
+    translation_mm: Vec3mm = (0.0, 0.0, 0.0)
+    worlds: ClassVar[tuple[str, ...]] = (CITRUS, TOMATO)
+    cameras: ClassVar[dict[str, tuple[str, ...]]] = {CITRUS: ("fixed",), TOMATO: ("eth",)}
+    default_camera: ClassVar[dict[str, str]] = {CITRUS: "fixed", TOMATO: "eth"}
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        import numpy as np
+
+        from harvest_servo.faults import CalibrationOffset
+        from harvest_servo.geometry.se3 import SE3
+
+        believed = None
+        sec = cfg.cameras.get("fixed")
+        if sec is not None:
+            believed = SE3(np.array(sec.extrinsics.rotation, float),
+                           np.array(sec.extrinsics.translation_mm, float) / 1000.0)
+        r = tuple(float(x) for x in np.deg2rad(self.rotation_deg))
+        t = tuple(x / 1000.0 for x in self.translation_mm)
+        return CalibrationOffset(r, t, camera=str(camera), believed_pose=believed)  # type: ignore[arg-type]
+
+
+class FruitLeavesViewSection(CameraFaultSection):
+    """The fruit is out of the camera's image from ``start_s`` for ``duration_s`` (s): no detection."""
+
+    kind: Literal["fruit_leaves_view"]
+    start_s: float = Field(ge=0.0, le=86_400.0)
+    duration_s: float = Field(gt=0.0, le=86_400.0)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import FruitLeavesView
+
+        return FruitLeavesView(self.start_s, self.duration_s, camera=str(camera))
+
+
+class ActuatorDeadbandSection(FaultSection):
+    """Joint commands below ``threshold`` (the joint's units: rad/s, m/s; free flyer: the twist's) not realised."""
+
+    kind: Literal["actuator_deadband"]
+    threshold: float = Field(ge=0.0, le=1000.0)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import ActuatorDeadband
+
+        return ActuatorDeadband(self.threshold)
+
+
+class ActuatorSaturationSection(FaultSection):
+    """Each joint velocity clipped to ``[-limit, limit]`` (the joint's units)."""
+
+    kind: Literal["actuator_saturation"]
+    limit: float = Field(gt=0.0, le=1000.0)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import ActuatorSaturation
+
+        return ActuatorSaturation(self.limit)
+
+
+class EncoderNoiseSection(FaultSection):
+    """Noise (std) on what the robot reads of itself: ``sigma_rad`` (revolute joints, camera orientation),
+    ``sigma_mm`` (prismatic joints, camera position)."""
+
+    kind: Literal["encoder_noise"]
+    sigma_rad: float = Field(0.0, ge=0.0, le=1.0)
+    sigma_mm: float = Field(0.0, ge=0.0, le=1000.0)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import EncoderNoise
+
+        return EncoderNoise(self.sigma_rad, self.sigma_mm / 1000.0)
+
+
+class GustSection(FaultSection):
+    """A gust at ``time_s`` giving the fruit ``impulse_mm_s`` (base frame); it swings at ``omega_rad_s`` (default:
+    the stem's pendulum frequency ``sqrt(g / r)``, ``world.motion.r_mm``; 5 rad/s without a stem) with
+    ``damping_ratio``."""
+
+    kind: Literal["gust"]
+    time_s: float = Field(ge=0.0, le=86_400.0)
+    impulse_mm_s: tuple[Annotated[float, Field(ge=-1e5, le=1e5)], Annotated[float, Field(ge=-1e5, le=1e5)],
+                        Annotated[float, Field(ge=-1e5, le=1e5)]]
+    omega_rad_s: float | None = Field(None, gt=0.0, le=1000.0)
+    damping_ratio: float = Field(0.1, ge=0.0, lt=1.0)
+
+    def to_fault(self, cfg: RunConfig, camera: str | None) -> Any:
+        from harvest_servo.faults import Gust
+
+        omega = self.omega_rad_s
+        if omega is None:
+            r = cfg.world.motion.r_mm / 1000.0
+            omega = (GRAVITY_M_S2 / r) ** 0.5 if r > 0 else 5.0
+        return Gust(self.time_s, tuple(x / 1000.0 for x in self.impulse_mm_s), min(omega, 1000.0),  # type: ignore[arg-type]
+                    self.damping_ratio)
+
+
+FaultSpec = Annotated[
+    DetectionDropoutSection | DropoutBurstsSection | PixelOutliersSection | WrongTargetSection | DepthErrorSection
+    | CameraLatencySection | FrozenFramesSection | CalibrationOffsetSection | FruitLeavesViewSection
+    | ActuatorDeadbandSection | ActuatorSaturationSection | EncoderNoiseSection | GustSection,
+    Field(discriminator="kind")]
+#: fault kind -> its section
+FAULT_SECTIONS: dict[str, type[FaultSection]] = {
+    get_args(c.model_fields["kind"].annotation)[0]: c for c in get_args(get_args(FaultSpec)[0])}
+MAX_FAULTS = 64
+
+
+def fault_camera(section: FaultSection, world: str) -> str | None:
+    """The config camera (a key of ``cameras``) a fault acts on in ``world`` (None: it acts on no camera)."""
+    if not section.cameras:
+        return None
+    return getattr(section, "camera", None) or section.default_camera.get(world)
+
+
+def fault_models(cfg: RunConfig, camera_stages: dict[str, str]) -> tuple[Any, ...]:
+    """The fault models of ``cfg.faults`` (SI), each naming its stage camera through ``camera_stages`` (config
+    camera name -> the run's camera stage name)."""
+    out = []
+    for sec in cfg.faults:
+        cam = fault_camera(sec, cfg.world.kind)
+        out.append(sec.to_fault(cfg, None if cam is None else camera_stages.get(cam, cam)))
+    return tuple(out)
 
 
 class RunConfig(Section):
-    """One run: the sections above, the faults to inject (none are supported yet, so the list must be empty), the
+    """One run: the sections above, the faults to inject (a list of fault sections, at most 64), the
     run's random seed, its duration (s) and the physics rate (Hz; the physics step is ``1 / physics_rate_hz``)."""
 
     name: str = Field("custom", min_length=1, max_length=200)
@@ -284,7 +618,7 @@ class RunConfig(Section):
     estimator: EstimatorSection = EstimatorSection()
     controller: ControllerSection = ControllerSection()
     safety: SafetySection = SafetySection()
-    faults: tuple[dict[str, Any], ...] = Field((), max_length=0)
+    faults: tuple[FaultSpec, ...] = Field((), max_length=MAX_FAULTS)
     seed: Int = Field(0, ge=0, le=2**63 - 1)
     duration_s: float = Field(8.0, gt=0.0, le=86_400.0)
     physics_rate_hz: float = Field(3000.0, gt=0.0, le=1e6)
@@ -305,6 +639,7 @@ __all__ = [
     "MotionSection",
     "PerceptionSection",
     "PoseSection",
+    "PredictiveSection",
     "RobotSection",
     "RobustGainsSection",
     "RunConfig",

@@ -5,14 +5,18 @@ base frame with a covariance: the centroid ``(u, v)`` (px) back-projected (Mehta
 from the fruit's size ((5)-(6), or a depth camera's median depth), with independent errors ``sigma_px`` on each pixel
 coordinate and a relative depth error ``sigma_z_rel``; to first order, in the camera frame,
 ``Sigma_c = J diag(sigma_px^2, sigma_px^2, (sigma_z_rel z)^2) J^T`` with ``J = d(x, y, z) / d(u, v, z)``, and
-``Sigma_b = R Sigma_c R^T`` in the base frame. Depth dominates: the ellipsoid is long along the viewing ray.
+``Sigma_b = R Sigma_c R^T + sigma_m^2 I`` in the base frame, where ``sigma_m`` is an isotropic floor for what moves
+the fruit between views (it swings on its stem: a few cm) and the camera pose's own error. Depth dominates: the
+ellipsoid is long along the viewing ray.
 
 **Fusion** (:class:`FruitMap`). Each fruit is a Gaussian ``(mean, covariance)``; an observation is associated with
 the fruit of smallest Mahalanobis distance (on the sum of both covariances) below the gate ``gate_chi2`` (chi-square,
 3 degrees of freedom; 11.34 = 99 %), else it starts a new fruit. Association is greedy by distance (each fruit takes
-at most one observation per view). Update: the product of Gaussians (information filter), so two views from
-different directions shrink the ellipsoid to their intersection. Ripeness is a vote (ripe / unripe counts) and each
-fruit carries a mission status. Positions in m, covariances in m^2.
+at most one observation per view); an observation outside every gate but closer than ``new_fruit_separation_m`` to a
+mapped fruit is ambiguous (the same fruit seen with a larger error than modelled, or a neighbour: it can't tell) and
+is ignored, so a second look never duplicates a fruit. Update: the product of Gaussians (information filter), so two
+views from different directions shrink the ellipsoid to their intersection. Ripeness is a vote (ripe / unripe
+counts) and each fruit carries a mission status. Positions in m, covariances in m^2.
 """
 
 from __future__ import annotations
@@ -53,8 +57,8 @@ class Observation:
 
 
 def observe(camera: PinholeCamera, pose: SE3, centroid_px: Sequence[float], depth_m: float, *,
-            sigma_px: float = 1.0, sigma_z_rel: float = 0.05, label: FruitClass = FruitClass.FRUIT,
-            camera_name: str = "", stamp_s: float = 0.0) -> Observation:
+            sigma_px: float = 1.0, sigma_z_rel: float = 0.05, sigma_m: float = 0.0,
+            label: FruitClass = FruitClass.FRUIT, camera_name: str = "", stamp_s: float = 0.0) -> Observation:
     """The observation of the module docstring (``pose``: the camera's optical frame in the base frame)."""
     u, v = (float(x) for x in centroid_px)
     z = float(depth_m)
@@ -62,13 +66,14 @@ def observe(camera: PinholeCamera, pose: SE3, centroid_px: Sequence[float], dept
         raise InvalidMeasurementError(f"centroid ({u}, {v}) px and depth {z} m must be finite, depth > 0")
     require_range("sigma_px", sigma_px, 0.0, 1e4, lo_open=True)
     require_range("sigma_z_rel", sigma_z_rel, 0.0, 10.0, lo_open=True)
+    require_range("sigma_m", sigma_m, 0.0, 10.0)
     x, y, _ = camera.backproject_point(u, v, z)
     J = np.array([[z / camera.fx, 0.0, x / z], [0.0, z / camera.fy, y / z], [0.0, 0.0, 1.0]])
     S = np.diag([sigma_px**2, sigma_px**2, (sigma_z_rel * z) ** 2])
     cov_c = J @ S @ J.T
     R = np.asarray(pose.R, float)
     mean = R @ np.array([x, y, z]) + np.asarray(pose.t, float)
-    return Observation(mean, R @ cov_c @ R.T, label, camera_name, float(stamp_s))
+    return Observation(mean, R @ cov_c @ R.T + sigma_m**2 * np.eye(3), label, camera_name, float(stamp_s))
 
 
 @dataclass(eq=False)
@@ -101,14 +106,17 @@ class FruitMap:
     """Fruit Gaussians fused from observations (see the module docstring)."""
 
     gate_chi2: float = CHI2_3DOF_99
+    new_fruit_separation_m: float = 0.0
     fruit: list[MappedFruit] = field(default_factory=list)
     _next: int = 0
 
     def __post_init__(self) -> None:
         require_range("gate_chi2", self.gate_chi2, 0.0, 1e6, lo_open=True)
+        require_range("new_fruit_separation_m", self.new_fruit_separation_m, 0.0, 10.0)
 
     def add_view(self, observations: Sequence[Observation]) -> list[int]:
-        """Fuse one view's observations; returns the map id each observation went to (new or existing)."""
+        """Fuse one view's observations; returns the map id each observation went to (new or existing; -1: ignored
+        as ambiguous, see ``new_fruit_separation_m``)."""
         obs = list(observations)
         pairs = []
         for i, o in enumerate(obs):
@@ -137,6 +145,10 @@ class FruitMap:
                 f.last_seen_s = max(f.last_seen_s, o.stamp_s)
                 target = f
             else:
+                near = [float(np.linalg.norm(o.mean - f.mean)) for f in self.fruit]
+                if near and min(near) < self.new_fruit_separation_m:
+                    out.append(-1)
+                    continue
                 target = MappedFruit(self._next, o.mean.copy(), o.cov.copy(), last_seen_s=o.stamp_s)
                 self._next += 1
                 self.fruit.append(target)

@@ -190,7 +190,7 @@ class Mission:
                     t += r.duration_s
                     damage += r.damage
                     new = self.map.add_view(r.observations)
-                    order += [i for i in dict.fromkeys(new) if i not in order and i != f.id
+                    order += [i for i in dict.fromkeys(new) if i >= 0 and i not in order and i != f.id
                               and self.map.get(i).status is FruitStatus.MAPPED]
                     if not r.ok:
                         ok, cause = False, r.cause or MissionFailure.OTHER

@@ -21,9 +21,11 @@ import numpy as np
 
 from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError, require_range
 
-__all__ = ["EDGE_OFFSET_PX", "CircleFit", "EllipseFit", "fit_circle_ransac", "fit_ellipse_ransac",
-           "trusted_contour_points"]
+__all__ = ["EDGE_OFFSET_PX", "CircleFit", "EllipseFit", "ellipse_residual", "fit_circle_ransac",
+           "fit_ellipse_ransac", "trusted_contour_points"]
 
+#: Hypotheses of the RANSAC circle are scored on at most this many contour points (evenly spaced along it).
+_SCORE_POINTS = 120
 #: Boundary pixel centres lie about half a pixel inside the silhouette edge: add it to a fitted radius (px).
 EDGE_OFFSET_PX = 0.5
 
@@ -79,7 +81,8 @@ def _circle_lsq(p: np.ndarray) -> tuple[np.ndarray, float]:
 def fit_circle_ransac(points: object, rng: np.random.Generator, *, iterations: int = 100, tol_px: float = 1.5,
                       ) -> CircleFit:
     """RANSAC circle through ``points (N, 2)`` px: 3-point circumcircles (vectorised over ``iterations``), the
-    hypothesis with most points within ``tol_px`` of its circle wins and is refined by least squares on its inliers.
+    hypothesis with most points within ``tol_px`` of its circle (counted on at most 120 evenly spaced points) wins
+    and is refined by least squares on its inliers.
     Raises :class:`~harvest_servo.errors.InvalidMeasurementError` for fewer than 3 or non-finite points."""
     p = _check_points(points, 3)
     require_range("iterations", iterations, 1, 1e6)
@@ -94,22 +97,24 @@ def fit_circle_ransac(points: object, rng: np.random.Generator, *, iterations: i
     sa, sb, sc = (a**2).sum(1), (b**2).sum(1), (c**2).sum(1)
     ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
     uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
-    cen = np.stack([ux, uy], 1)
-    rad = np.linalg.norm(a - cen, axis=1)
-    res = np.abs(np.linalg.norm(p[None] - cen[:, None], axis=2) - rad[:, None])
+    rad = np.hypot(a[:, 0] - ux, a[:, 1] - uy)
+    # score the hypotheses on at most _SCORE_POINTS points (every k-th along the contour), refine on all
+    q = p[:: max(1, -(-n // _SCORE_POINTS))]
+    res = np.abs(np.hypot(q[None, :, 0] - ux[:, None], q[None, :, 1] - uy[:, None]) - rad[:, None])
     score = np.where(ok, (res < tol_px).sum(1), -1)
     best = int(np.argmax(score))
-    inl = res[best] < tol_px
+    inl = np.abs(np.hypot(p[:, 0] - ux[best], p[:, 1] - uy[best]) - rad[best]) < tol_px
     if inl.sum() < 3:
         centre, r = _circle_lsq(p)
     else:
         centre, r = _circle_lsq(p[inl])
-        inl = np.abs(np.linalg.norm(p - centre, axis=1) - r) < tol_px
+        inl = np.abs(np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1]) - r) < tol_px
     return CircleFit(centre, r, float(inl.mean()), inl)
 
 
-def _ellipse_residual(p: np.ndarray, centre: np.ndarray, axes: np.ndarray, angle_deg: float) -> np.ndarray:
-    """Radial distance (px) of each point from the ellipse, along the ray from its centre."""
+def ellipse_residual(p: np.ndarray, centre: np.ndarray, axes: np.ndarray, angle_deg: float) -> np.ndarray:
+    """Radial distance (px) of each point ``p (N, 2)`` from the ellipse (``centre``, full ``axes``, ``angle_deg``
+    of the first axis), along the ray from its centre."""
     t = np.deg2rad(angle_deg)
     R = np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])
     q = (p - centre) @ R.T
@@ -149,7 +154,7 @@ def fit_ellipse_ransac(points: object, rng: np.random.Generator, *, iterations: 
         e = _cv_ellipse(sub)
         if e is None or e[1][0] > max_axis_px:
             continue
-        inl = _ellipse_residual(p, *e) < tol_px
+        inl = ellipse_residual(p, *e) < tol_px
         if best is None or inl.sum() > best[0]:
             best = (int(inl.sum()), inl)
     if best is None or best[0] < 5:
@@ -157,7 +162,7 @@ def fit_ellipse_ransac(points: object, rng: np.random.Generator, *, iterations: 
     e = _cv_ellipse(p[best[1]])
     if e is None or e[1][0] > max_axis_px:
         raise InvalidMeasurementError("the ellipse refit on the inliers is degenerate")
-    inl = _ellipse_residual(p, *e) < tol_px
+    inl = ellipse_residual(p, *e) < tol_px
     return EllipseFit(e[0], e[1], e[2], float(inl.mean()), inl)
 
 

@@ -1,5 +1,5 @@
 """Colour detection of fruit from pixels: HSV thresholds, morphology, contours, a boundary fit for occluded fruit
-and a watershed split of touching fruit.
+and a split of touching fruit into their fruit circles.
 
 The pipeline follows the seeds' classical detectors: Mehta 2016 (footnote 1, Sect. 8) thresholds the image by
 colour and analyses the blob's perimeter / shape to recover partly occluded or clustered citrus, and estimates the
@@ -10,20 +10,35 @@ depth from the fruit's image size (5)-(6); Wang et al. filter the tomato image i
    morphological opening (``open_px``) and closing (``close_px``, elliptic kernels; it fills specular highlights).
 2. External contours of each mask (holes filled); per blob the pixel area (px^2), the centroid of its pixels
    (px, OpenCV convention: pixel centres at integer coordinates) and the full axes of the equal-moment ellipse.
-3. A blob that is not convex enough (solidity < ``split_solidity``) and whose distance transform has two or more
-   separate peaks (components of ``dist > split_peak * max``) is split by ``cv2.watershed`` into one blob per fruit.
-4. Boundary fit (:mod:`~harvest_servo.perception.boundary_fit`): the blob's contour points next to the image border
-   or to an *occluder* (a pixel of another colour class, another fruit, or an ``occluders`` colour such as
-   :data:`FOLIAGE`, within ``occluder_margin_px``) are not the fruit's own outline; when more than
-   ``min_occluded_fraction`` of the contour is such, a RANSAC circle is fitted to the trusted points; where fewer
-   than ``circle_min_inliers`` of them fit it (an elongated fruit) and they cover at least ``ellipse_min_coverage``
-   of the angles around it (an ellipse is ill-posed on a short arc), a RANSAC ellipse replaces it. The fit gives the
-   full fruit's centre and axes and the equivalent full area ``pi/4 a b`` (px^2) that keeps the size-based depth
-   (5)-(6) usable; the visible area and centroid stay in :class:`Blob` / ``Detection.extra``.
+3. Boundary points (:mod:`~harvest_servo.perception.boundary_fit`): the blob's contour points next to the image
+   border or to an *occluder* (a pixel of another colour class, another fruit, or an ``occluders`` colour such as
+   :data:`FOLIAGE` / :data:`STEM`, within ``occluder_margin_px``; occluder colours that a fruit class also takes
+   are that class's) are not the fruit's own outline; the rest are *trusted*.
+4. A *complete* fruit (at most ``min_occluded_fraction`` of its contour untrusted and one ellipse through 90 % of
+   its contour within ``complete_tol_px``) is reported as seen, unless it is elongated (equal-moment axes ratio >
+   ``max_elongation``: a stem or a twig, not a fruit).
+5. Otherwise the blob's *fruit circles* are fitted one after another (RANSAC circles on the trusted points the
+   previous circles leave, at most ``max_fruit_per_blob``): a circle is a fruit's when its radius is at least
+   ``split_min_radius_px`` and not much larger than the blob, its inliers cover ``min_arc_coverage`` of the angles
+   around it *along one arc* (about one inlier per px of the arc they span, so that a big circle touching several
+   fruit is not one), and ``min_fit_support`` of its disc is fruit or occluder (not background). Two or more circles
+   split the cluster (touching or overlapping fruit of one colour): each pixel goes to the nearest circle
+   (distance / radius), each piece is a fruit with its circle's centre and axes. One circle: the boundary fit of
+   an occluded fruit (a RANSAC ellipse replaces it where fewer than ``circle_min_inliers`` of the trusted points
+   fit it and they cover ``ellipse_min_coverage`` of the angles), kept when its disc holds ``min_fit_explained``
+   of the blob. No circle: the blob is kept (unfitted, half confidence) only if compact (solidity >= 0.8, not
+   elongated): stems and thin junk are rejected by their shape. The fit gives the full fruit's centre and axes and
+   the equivalent full area ``pi/4 a b`` (px^2) that keeps the size-based depth (5)-(6) usable; the visible area
+   and centroid stay in :class:`Blob` / ``Detection.extra``.
+6. Fragments (``merge_fragments``): a blob whose pixels lie inside the fitted disc of a larger fitted blob of the
+   same class is a piece of that fruit (a twig or a leaf across it) and joins it. ``split_peak`` and
+   ``split_solidity`` are accepted for compatibility (the former watershed split) and not used.
 
 ``Blob.centroid_px`` / ``Detection.centroid_px`` is the **fitted centre of the full fruit** where a fit was made
 (better for control: occlusion does not move it) and the visible centroid otherwise; ``area_px2`` is the full
 (fitted) area, or the visible pixel count of an unoccluded fruit; ``axes_px`` the full axes (major first).
+``occluded_fraction`` is the untrusted fraction of the contour, or ``1 - visible / full area`` for a piece of a
+split cluster.
 ``confidence = solidity x (inlier ratio of the fit, or how well the equal-moment ellipse's area explains the pixel
 count)``, in [0, 1]. ``depth_m`` is the median of a depth image over the blob's pixels (m), NaN without one.
 
@@ -31,14 +46,16 @@ The presets are tuned on the project's rendered colours (MuJoCo headlight plus a
 shadows): the grove's citrus ``FRUIT_RGBA = (1.0, 0.55 +- 0.08, 0.05)`` renders at ``H`` 13-30, ``S >= 200``, ``V``
 down to ~55 on the shaded side (the grove's bark and tan ground share the hue at ``S`` 100-159, outside
 :data:`CITRUS_RIPE`); the greenhouse's ripe tomato ``(0.80, 0.10, 0.07)`` at ``H`` 0-2, ``S >= 150``; the unripe
-tomato ``(0.35, 0.62, 0.18)`` at ``H`` 41-49, ``S >= 100``; leaves ``(0.16, 0.42, 0.12)`` / the grove's
-``(0.10, 0.42, 0.12)`` at ``H`` 56-62 and grey backgrounds at ``S <= 10``. Real photographs need their own thresholds.
+tomato ``(0.35, 0.62, 0.18)`` at ``H`` 45-49, ``S >= 140`` and the stems ``(0.38, 0.52, 0.20)`` at ``H`` 42-44
+(hence :data:`TOMATO_UNRIPE` from ``H`` 45; measured on 6 greenhouse scenes); leaves ``(0.16, 0.42, 0.12)`` / the
+grove's ``(0.10, 0.42, 0.12)`` at ``H`` 56-62 and grey backgrounds at ``S <= 10``. Real photographs need their own
+thresholds.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -46,13 +63,15 @@ import numpy as np
 from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError, require_range
 from harvest_servo.perception.boundary_fit import (
     EDGE_OFFSET_PX,
+    CircleFit,
+    ellipse_residual,
     fit_circle_ransac,
     fit_ellipse_ransac,
     trusted_contour_points,
 )
 from harvest_servo.stages.records import Detection, Frame, FruitClass
 
-__all__ = ["CITRUS_RIPE", "FOLIAGE", "TOMATO_RIPE", "TOMATO_UNRIPE", "Blob", "ColorDetector", "ColorThresholds",
+__all__ = ["CITRUS_RIPE", "FOLIAGE", "STEM", "TOMATO_RIPE", "TOMATO_UNRIPE", "Blob", "ColorDetector", "ColorThresholds",
            "detect_color"]
 
 
@@ -100,10 +119,14 @@ class ColorThresholds:
 CITRUS_RIPE = ColorThresholds("citrus_ripe", 8, 34, 170, 255, 60, 255, FruitClass.RIPE)
 #: Ripe tomato (red; the hue range wraps around H = 0).
 TOMATO_RIPE = ColorThresholds("tomato_ripe", 170, 7, 100, 255, 50, 255, FruitClass.RIPE)
-#: Unripe tomato (light green; below the leaves' hue).
-TOMATO_UNRIPE = ColorThresholds("tomato_unripe", 36, 52, 70, 255, 50, 255, FruitClass.UNRIPE)
+#: Unripe tomato (light green; below the leaves' hue, above the stems' ``H`` 42-44).
+TOMATO_UNRIPE = ColorThresholds("tomato_unripe", 45, 52, 70, 255, 50, 255, FruitClass.UNRIPE)
 #: Leaves (darker, bluer green): an occluder class, not a fruit.
 FOLIAGE = ColorThresholds("foliage", 53, 90, 60, 255, 30, 255, FruitClass.FRUIT)
+#: Stems, pedicels and green twigs (yellow-green, ``H`` 42-44 rendered: the greenhouse's ``(0.38, 0.52, 0.20)``,
+#: the grove's twigs ``(0.30, 0.40, 0.15)``): an occluder class. Where it overlaps a fruit class (the ``H`` 45 of
+#: :data:`TOMATO_UNRIPE`) the class wins: occluder pixels are those of no fruit class.
+STEM = ColorThresholds("stem", 36, 45, 90, 255, 30, 255, FruitClass.FRUIT)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,33 +186,10 @@ def _moments(mask: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, float]:
     return float(a), c, axes, ang
 
 
-def _split(mask: np.ndarray, peak: float, min_radius_px: float) -> list[np.ndarray]:
-    """Watershed split of one blob mask (uint8 0/1) at its distance-transform peaks; ``[mask]`` when unsplit."""
-    pad = cv2.copyMakeBorder(mask, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    dist = cv2.distanceTransform(pad, cv2.DIST_L2, 5)
-    dmax = float(dist.max())
-    if dmax < min_radius_px:
-        return [mask]
-    n, lab = cv2.connectedComponents((dist > peak * dmax).astype(np.uint8))
-    seeds = [i for i in range(1, n) if float(dist[lab == i].max()) >= min_radius_px]
-    if len(seeds) < 2:
-        return [mask]
-    markers = np.zeros(pad.shape, np.int32)
-    markers[pad == 0] = 1
-    for k, i in enumerate(seeds):
-        markers[lab == i] = k + 2
-    relief = (255.0 * (1.0 - dist / dmax)).astype(np.uint8)
-    cv2.watershed(cv2.merge([relief, relief, relief]), markers)
-    markers = markers[1:-1, 1:-1]
-    # the watershed lines (-1) run along the blob's edge and between the fruit: give each blob pixel to the
-    # nearest piece, so that the pieces tile the blob
-    near = np.stack([cv2.distanceTransform((markers != k + 2).astype(np.uint8), cv2.DIST_L2, 3)
-                     for k in range(len(seeds))])
-    owner = np.argmin(near, axis=0)
-    return [((owner == k) & (mask > 0)).astype(np.uint8) for k in range(len(seeds))]
-
-
 def _coverage(points: np.ndarray, centre: np.ndarray, bins: int = 36) -> float:
+    """Fraction of ``bins`` angular sectors around ``centre`` that hold at least one of ``points``."""
+    if len(points) == 0:
+        return 0.0
     ang = np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
     occupied = np.bincount(((ang + np.pi) / (2 * np.pi) * bins).astype(int) % bins, minlength=bins) > 0
     return float(occupied.mean())
@@ -212,6 +212,13 @@ class _Params:
     split_solidity: float
     split_peak: float
     split_min_radius_px: float
+    complete_tol_px: float
+    min_arc_coverage: float
+    max_fruit_per_blob: int
+    max_elongation: float
+    min_fit_support: float
+    min_fit_explained: float
+    merge_fragments: bool
 
 
 def _check_params(p: _Params) -> None:
@@ -229,24 +236,112 @@ def _check_params(p: _Params) -> None:
     require_range("split_solidity", p.split_solidity, 0.0, 1.0)
     require_range("split_peak", p.split_peak, 0.0, 1.0, lo_open=True, hi_open=True)
     require_range("split_min_radius_px", p.split_min_radius_px, 0.0, 1e4)
+    require_range("complete_tol_px", p.complete_tol_px, 0.0, 1e3, lo_open=True)
+    require_range("min_arc_coverage", p.min_arc_coverage, 0.0, 1.0)
+    require_range("max_fruit_per_blob", p.max_fruit_per_blob, 1, 100)
+    require_range("max_elongation", p.max_elongation, 1.0, 1e3)
+    require_range("min_fit_support", p.min_fit_support, 0.0, 1.0)
+    require_range("min_fit_explained", p.min_fit_explained, 0.0, 1.0)
 
 
-def _fit(pts: np.ndarray, vis_area: float, vis_axes: np.ndarray, rng: np.random.Generator, p: _Params
-         ) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+#: Inliers per px of the arc they span (a contour has about 0.8: 1 per axis step, 1/sqrt(2) per diagonal one).
+_MIN_ARC_DENSITY = 0.6
+
+
+def _disc(shape: tuple[int, int], centre: np.ndarray, r: float, offset: tuple[int, int]) -> np.ndarray:
+    """``shape`` bool mask of the pixels within ``r`` of ``centre`` (image px; the mask's corner at ``offset``)."""
+    h, w = shape
+    uu = np.arange(w, dtype=float) + offset[0] - centre[0]
+    vv = np.arange(h, dtype=float) + offset[1] - centre[1]
+    return (vv[:, None] ** 2 + uu[None, :] ** 2) <= r * r
+
+
+def _support(centre: np.ndarray, r: float, union: np.ndarray, piece_roi: np.ndarray, roi_off: tuple[int, int]
+             ) -> float:
+    """Fraction of a fitted disc's in-image pixels that are fruit of this class or a known occluder (the rest is
+    background the fruit would cover: the fit is not this fruit's); 1 for a disc entirely outside the image."""
+    H, W = union.shape
+    x0, y0 = max(0, int(np.floor(centre[0] - r))), max(0, int(np.floor(centre[1] - r)))
+    x1, y1 = min(W, int(np.ceil(centre[0] + r)) + 1), min(H, int(np.ceil(centre[1] + r)) + 1)
+    if x0 >= x1 or y0 >= y1:
+        return 1.0
+    disc = _disc((y1 - y0, x1 - x0), centre, r, (x0, y0))
+    n = int(disc.sum())
+    if n == 0:
+        return 1.0
+    known = union[y0:y1, x0:x1] > 0
+    # the blob itself (a piece of a split blob is not in ``union`` as "other"; it is fruit of this class)
+    u0, v0 = roi_off
+    ph, pw = piece_roi.shape
+    a0, b0 = max(x0, u0), max(y0, v0)
+    a1, b1 = min(x1, u0 + pw), min(y1, v0 + ph)
+    if a0 < a1 and b0 < b1:
+        known[b0 - y0:b1 - y0, a0 - x0:a1 - x0] |= piece_roi[b0 - v0:b1 - v0, a0 - u0:a1 - u0] > 0
+    return float((disc & known).sum() / n)
+
+
+def _explained(piece: np.ndarray, centres: list[np.ndarray], radii: list[float], off: tuple[int, int],
+               slack_px: float = 1.5) -> float:
+    """Fraction of the blob's pixels inside at least one of the discs (grown by ``slack_px``)."""
+    inside = np.zeros(piece.shape, bool)
+    for c, r in zip(centres, radii, strict=True):
+        inside |= _disc(piece.shape, c, r + slack_px, off)
+    m = piece > 0
+    return float((inside & m).sum() / max(1, int(m.sum())))
+
+
+def _circles(pts: np.ndarray, trusted: np.ndarray, piece: np.ndarray, off: tuple[int, int], union: np.ndarray,
+             vis_major: float, rng: np.random.Generator, p: _Params) -> list[CircleFit]:
+    """Fruit circles of one blob: RANSAC circles on its trusted contour points, one after another (each on the
+    points the previous ones leave), while a circle is a fruit's: radius >= ``split_min_radius_px``, not much
+    larger than the blob, its inliers spread over >= ``min_arc_coverage`` of the angles around it, and >=
+    ``min_fit_support`` of its disc fruit or occluder (:func:`_support`); stops when the discs explain the blob."""
+    out: list[CircleFit] = []
+    rem = np.flatnonzero(trusted)
+    for _ in range(2 * p.max_fruit_per_blob):
+        if len(rem) < 8 or len(out) >= p.max_fruit_per_blob:
+            break
+        try:
+            c = fit_circle_ransac(pts[rem], rng, iterations=p.ransac_iterations, tol_px=p.ransac_tol_px)
+        except InvalidMeasurementError:
+            break
+        inl = pts[rem][c.inliers]
+        if len(inl) < 3:
+            break
+        rem = rem[~c.inliers]  # a rejected circle's points are no fruit's outline either
+        cov = _coverage(inl, c.centre)
+        # the inliers run along one arc (about one contour point per px of arc), not scattered over several fruit
+        density = len(inl) / max(cov * 2.0 * np.pi * c.radius, 1e-9)
+        if not (np.isfinite(c.radius) and p.split_min_radius_px <= c.radius <= 2.0 * vis_major + 10.0
+                and len(inl) >= 8 and cov >= p.min_arc_coverage and density >= _MIN_ARC_DENSITY
+                and _support(c.centre, c.radius + EDGE_OFFSET_PX, union, piece, off) >= p.min_fit_support):
+            continue
+        out.append(c)
+        if _explained(piece, [f.centre for f in out], [f.radius for f in out], off) >= 0.97:
+            break
+    return out
+
+
+def _fit(pts: np.ndarray, vis_area: float, vis_axes: np.ndarray, rng: np.random.Generator, p: _Params,
+         circle: CircleFit | None = None) -> tuple[np.ndarray, np.ndarray, float, float] | None:
     """Centre, full axes (edge-corrected), angle, inlier ratio of the boundary fit; ``None`` when implausible."""
-    try:
-        circ = fit_circle_ransac(pts, rng, iterations=p.ransac_iterations, tol_px=p.ransac_tol_px)
-    except InvalidMeasurementError:
-        return None
-    centre, axes, ang, ratio = circ.centre, circ.axes, 0.0, circ.inlier_ratio
+    if circle is None:
+        try:
+            circle = fit_circle_ransac(pts, rng, iterations=p.ransac_iterations, tol_px=p.ransac_tol_px)
+        except InvalidMeasurementError:
+            return None
+    circ = circle
+    inl = np.abs(np.hypot(pts[:, 0] - circ.centre[0], pts[:, 1] - circ.centre[1]) - circ.radius) < p.ransac_tol_px
+    centre, axes, ang, ratio = circ.centre, circ.axes, 0.0, float(inl.mean())
     use_ellipse = p.fit_model == "ellipse" or (
-        p.fit_model == "auto" and circ.inlier_ratio < p.circle_min_inliers
-        and _coverage(pts[circ.inliers], circ.centre) >= p.ellipse_min_coverage)
+        p.fit_model == "auto" and ratio < p.circle_min_inliers
+        and _coverage(pts[inl], circ.centre) >= p.ellipse_min_coverage)
     if use_ellipse and len(pts) >= 5:
         try:
             ell = fit_ellipse_ransac(pts, rng, iterations=max(1, p.ransac_iterations // 3), tol_px=p.ransac_tol_px,
                                      max_axis_px=4.0 * float(vis_axes[0]) + 10.0)
-            centre, axes, ang, ratio = ell.centre, ell.axes, ell.angle_deg, ell.inlier_ratio
+            if ell.inlier_ratio >= ratio:
+                centre, axes, ang, ratio = ell.centre, ell.axes, ell.angle_deg, ell.inlier_ratio
         except InvalidMeasurementError:
             pass
     axes = np.asarray(axes, float) + 2.0 * EDGE_OFFSET_PX
@@ -257,47 +352,139 @@ def _fit(pts: np.ndarray, vis_area: float, vis_axes: np.ndarray, rng: np.random.
     return np.asarray(centre, float), axes, float(ang), float(ratio)
 
 
-def _blob(mask: np.ndarray, bbox: tuple[int, int, int, int], contour: np.ndarray, others: np.ndarray,
-          thr: ColorThresholds, shape: tuple[int, int], split: bool, depth: np.ndarray | None,
-          rng: np.random.Generator, p: _Params) -> Blob | None:
-    """Measure one blob: ``mask`` (h, w) uint8 0/1 over ``bbox`` (u, v, w, h); ``others`` the occluder mask (same
-    ROI, uint8, fruit of other classes / other blobs / foliage)."""
-    u0, v0, w, h = bbox
-    area, c, vaxes, ang = _moments(mask)
+@dataclass(frozen=True)
+class _Roi:
+    """One contour's region of interest: its corner ``(u0, v0)`` in the image, the class-and-occluder ``union``
+    mask (whole image, uint8 0/1) and the image shape ``(H, W)``."""
+
+    u0: int
+    v0: int
+    union: np.ndarray
+    shape: tuple[int, int]
+
+
+def _depth(depth: np.ndarray | None, roi: _Roi, piece: np.ndarray) -> float:
+    if depth is None:
+        return float("nan")
+    h, w = piece.shape
+    z = depth[roi.v0:roi.v0 + h, roi.u0:roi.u0 + w][piece > 0]
+    z = z[np.isfinite(z) & (z > 0)]
+    return float(np.median(z)) if z.size else float("nan")
+
+
+def _measure(cnt: np.ndarray, piece: np.ndarray, roi: _Roi, thr: ColorThresholds, depth: np.ndarray | None,
+             rng: np.random.Generator, p: _Params) -> list[Blob]:
+    """The fruit of one blob (its contour ``cnt`` in image px, its filled ``piece`` mask over the ROI): none (not a
+    fruit's shape), one (complete, or fitted), or several (a cluster split by its fruit circles)."""
+    area, c, vaxes, ang = _moments(piece)
     if area < max(p.keep_area_px, 1.0):
-        return None
-    vis_c = c + np.array([u0, v0], float)
-    hull = cv2.convexHull(contour)
+        return []
+    off = (roi.u0, roi.v0)
+    vis_c = c + np.array(off, float)
+    h, w = piece.shape
+    hull = cv2.convexHull(cnt)
     ha = float(cv2.contourArea(hull))
-    solidity = float(min(1.0, cv2.contourArea(contour) / ha)) if ha > 0 else 1.0
-    pts = contour.reshape(-1, 2).astype(float)
-    H, W = shape
+    solidity = float(min(1.0, cv2.contourArea(cnt) / ha)) if ha > 0 else 1.0
+    pts = cnt.reshape(-1, 2).astype(float)
+    H, W = roi.shape
     touches = bool(np.any((pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= W - 1) | (pts[:, 1] >= H - 1)))
-    occ = others
-    if p.occluder_margin_px > 0:
-        occ = cv2.dilate(others, _kernel(2 * p.occluder_margin_px + 1))
-    trusted = trusted_contour_points(pts, occ, shape, offset=(u0, v0))
+    others = roi.union[roi.v0:roi.v0 + h, roi.u0:roi.u0 + w] & (1 - piece)
+    occ = cv2.dilate(others, _kernel(2 * p.occluder_margin_px + 1)) if p.occluder_margin_px > 0 else others
+    trusted = trusted_contour_points(pts, occ, roi.shape, offset=off)
     occl_frac = float(1.0 - trusted.mean()) if len(trusted) else 0.0
-    centre, axes, full_area, angle, fitted, ratio = vis_c, vaxes, area, ang, False, float("nan")
-    if p.boundary_fit and occl_frac > p.min_occluded_fraction and trusted.sum() >= 8:
-        f = _fit(pts[trusted], area, vaxes, rng, p)
-        if f is not None:
+    elongated = bool(vaxes[1] <= 0 or vaxes[0] > p.max_elongation * vaxes[1])
+
+    def blob(centre: np.ndarray, axes: np.ndarray, full: float, angle: float, fitted: bool, ratio: float,
+             conf: float, mask: np.ndarray, contour: np.ndarray, split: bool, of: float,
+             visible: tuple[float, np.ndarray, np.ndarray] | None = None) -> Blob:
+        va, vc, vx = (area, vis_c, vaxes) if visible is None else visible
+        return Blob(thr.label, thr.name, np.asarray(centre, float), float(full), np.asarray(axes, float), vc,
+                    float(va), vx, float(angle), solidity, float(np.clip(conf, 0.0, 1.0)), fitted, ratio, of,
+                    touches, split, (roi.u0, roi.v0, w, h), mask.astype(bool), contour, _depth(depth, roi, mask))
+
+    ell_area = float(np.pi / 4.0 * vaxes[0] * vaxes[1])
+    explain = max(0.0, 1.0 - abs(area - ell_area) / area) if np.isfinite(ell_area) else 0.0
+    unfitted_conf = solidity * explain
+    # 1. a complete fruit: no occluder, border or concavity along its outline, one ellipse through all of it
+    if occl_frac <= p.min_occluded_fraction and len(pts) >= 5:
+        (ex, ey), (ew, eh), ea = cv2.fitEllipse(pts.astype(np.float32))
+        e_axes = np.array([max(ew, eh), min(ew, eh)])
+        res = ellipse_residual(pts, np.array([ex, ey]), e_axes, ea if ew >= eh else ea + 90.0)
+        k90 = int(0.9 * (len(res) - 1))
+        if np.all(np.isfinite(res)) and float(np.partition(res, k90)[k90]) <= p.complete_tol_px:
+            if elongated:
+                return []  # a stem or a twig, not a fruit
+            return [blob(vis_c, vaxes, area, ang, False, float("nan"), unfitted_conf, piece, pts, False,
+                         occl_frac)]
+    if not (p.boundary_fit or p.split_touching):
+        if elongated and occl_frac <= p.min_occluded_fraction:
+            return []
+        return [blob(vis_c, vaxes, area, ang, False, float("nan"), unfitted_conf, piece, pts, False, occl_frac)]
+    # 2. the fruit circles of the blob (one, or a cluster)
+    good = trusted
+    circles = _circles(pts, good, piece, off, roi.union, float(vaxes[0]), rng, p) if good.sum() >= 8 else []
+    if len(circles) >= 2 and p.split_touching:
+        uu = np.arange(w, dtype=float)[None, :] + off[0]
+        vv = np.arange(h, dtype=float)[:, None] + off[1]
+        near = np.stack([np.hypot(uu - f.centre[0], vv - f.centre[1]) / f.radius for f in circles])
+        owner = np.argmin(near, axis=0)
+        out = []
+        for k, f in enumerate(circles):
+            m = ((owner == k) & (piece > 0)).astype(np.uint8)
+            a_k, c_k, ax_k, _ = _moments(m)
+            if a_k < max(p.keep_area_px, 1.0):
+                continue
+            axes = f.axes + 2.0 * EDGE_OFFSET_PX
+            full = float(np.pi / 4.0 * axes[0] * axes[1])
+            vis = (a_k, c_k + np.array(off, float), ax_k)
+            if p.boundary_fit:
+                out.append(blob(f.centre, axes, full, 0.0, True, f.inlier_ratio, f.inlier_ratio, m, pts, True,
+                                max(0.0, 1.0 - a_k / full), vis))
+            else:
+                out.append(blob(vis[1], ax_k, a_k, 0.0, False, float("nan"), unfitted_conf, m, pts, True,
+                                max(0.0, 1.0 - a_k / full), vis))
+        return out
+    if len(circles) == 1 and p.boundary_fit and occl_frac > p.min_occluded_fraction:
+        f = _fit(pts[good], area, vaxes, rng, p, circle=circles[0])
+        if f is not None and _explained(piece, [f[0]], [0.5 * float(f[1][0])], off) >= p.min_fit_explained:
             centre, axes, angle, ratio = f
-            full_area, fitted = float(np.pi / 4.0 * axes[0] * axes[1]), True
-    if fitted:
-        explain = ratio
-    else:
-        ell = np.pi / 4.0 * vaxes[0] * vaxes[1]
-        explain = max(0.0, 1.0 - abs(area - ell) / area) if np.isfinite(ell) else 0.0
-    d = float("nan")
-    if depth is not None:
-        z = depth[v0:v0 + h, u0:u0 + w][mask > 0]
-        z = z[np.isfinite(z) & (z > 0)]
-        if z.size:
-            d = float(np.median(z))
-    return Blob(thr.label, thr.name, np.asarray(centre, float), float(full_area), np.asarray(axes, float), vis_c,
-                float(area), vaxes, float(angle), solidity, float(np.clip(solidity * explain, 0.0, 1.0)), fitted,
-                ratio, occl_frac, touches, split, bbox, mask.astype(bool), pts, d)
+            return [blob(centre, axes, float(np.pi / 4.0 * axes[0] * axes[1]), angle, True, ratio,
+                         solidity * ratio, piece, pts, False, occl_frac)]
+    if len(circles) == 1:
+        return [blob(vis_c, vaxes, area, ang, False, float("nan"), unfitted_conf, piece, pts, False, occl_frac)]
+    # 3. no fruit circle explains the blob: keep it only if it is compact (a fragment of a fruit), not a stem
+    if elongated or solidity < 0.8:
+        return []
+    return [blob(vis_c, vaxes, area, ang, False, float("nan"), 0.5 * unfitted_conf, piece, pts, False, occl_frac)]
+
+
+def _merge_fragments(blobs: list[Blob]) -> list[Blob]:
+    """One fruit seen in pieces (a twig or a leaf across it): a blob whose visible part lies inside the fitted
+    disc of a larger fitted blob of the same class is a fragment of that fruit; its visible area joins the
+    larger blob's (centre, axes and full area stay the fit's)."""
+    order = sorted(blobs, key=lambda b: -b.visible_area_px2)
+    keep: list[Blob] = []
+    for b in order:
+        host = None
+        for a in keep:
+            if not a.fitted:
+                continue
+            r = 0.5 * float(a.axes_px[1])
+            if b.fitted and float(np.linalg.norm(b.centroid_px - a.centroid_px)) > r:
+                continue
+            u0, v0, _, _ = b.bbox
+            inside = _disc(b.mask.shape, a.centroid_px, r + 2.0, (u0, v0)) & b.mask
+            if inside.sum() >= 0.9 * b.mask.sum():
+                host = a
+                break
+        if host is None:
+            keep.append(b)
+            continue
+        i = keep.index(host)
+        va = host.visible_area_px2 + b.visible_area_px2
+        vc = (host.visible_centroid_px * host.visible_area_px2 + b.visible_centroid_px * b.visible_area_px2) / va
+        keep[i] = replace(host, visible_area_px2=float(min(va, host.area_px2)), visible_centroid_px=vc)
+    return keep
 
 
 def detect_color(rgb: np.ndarray, thresholds: ColorThresholds | Sequence[ColorThresholds] = (CITRUS_RIPE,), *,
@@ -308,7 +495,10 @@ def detect_color(rgb: np.ndarray, thresholds: ColorThresholds | Sequence[ColorTh
                  ellipse_min_coverage: float = 0.75, circle_min_inliers: float = 0.85,
                  ransac_iterations: int = 60, ransac_tol_px: float = 1.0,
                  split_touching: bool = True, split_solidity: float = 0.9, split_peak: float = 0.6,
-                 split_min_radius_px: float = 3.0) -> list[Blob]:
+                 split_min_radius_px: float = 3.0, complete_tol_px: float = 1.0,
+                 min_arc_coverage: float = 0.2, max_fruit_per_blob: int = 8, max_elongation: float = 2.2,
+                 min_fit_support: float = 0.9, min_fit_explained: float = 0.9,
+                 merge_fragments: bool = True) -> list[Blob]:
     """Colour blobs of ``rgb`` (H x W x 3 uint8, RGB order) for each class in ``thresholds``, largest (full area)
     first; ``depth`` (H x W, m) gives each blob's median depth. See the module docstring for the pipeline and
     the parameters (px). ``rng`` drives RANSAC (default: a fixed seed, so results are reproducible). Raises
@@ -325,49 +515,43 @@ def detect_color(rgb: np.ndarray, thresholds: ColorThresholds | Sequence[ColorTh
             raise InvalidParameterError(f"thresholds must be ColorThresholds; got {type(t).__name__}")
     p = _Params(int(open_px), int(close_px), float(keep_area_px), bool(boundary_fit), fit_model,
                 int(occluder_margin_px), float(min_occluded_fraction), float(ellipse_min_coverage),
-                float(circle_min_inliers),
-                int(ransac_iterations), float(ransac_tol_px), bool(split_touching), float(split_solidity),
-                float(split_peak), float(split_min_radius_px))
+                float(circle_min_inliers), int(ransac_iterations), float(ransac_tol_px), bool(split_touching),
+                float(split_solidity), float(split_peak), float(split_min_radius_px), float(complete_tol_px),
+                float(min_arc_coverage), int(max_fruit_per_blob), float(max_elongation),
+                float(min_fit_support), float(min_fit_explained), bool(merge_fragments))
     _check_params(p)
     rng = np.random.default_rng(0) if rng is None else rng
     hsv = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2HSV)
     shape = (img.shape[0], img.shape[1])
-    masks = [_clean(t.mask(hsv), p.open_px, p.close_px) for t in classes]
+    raw = [t.mask(hsv) for t in classes]
+    masks = [_clean(m, p.open_px, p.close_px) for m in raw]
     union = np.zeros(shape, np.uint8)
-    for m in (*masks, *(_clean(t.mask(hsv), p.open_px, 0) for t in occluders)):
+    for m in masks:
         union |= m
+    if occluders:
+        occ = np.zeros(shape, np.uint8)
+        for t in occluders:
+            occ |= _clean(t.mask(hsv), p.open_px, 0)
+        for m in raw:  # an occluder colour that overlaps a class is that class's fruit, not an occluder
+            occ &= ~m
+        union |= occ
     union = (union > 0).astype(np.uint8)
     margin = p.occluder_margin_px + 1
     out: list[Blob] = []
     for thr, m in zip(classes, masks, strict=True):
         contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        found: list[Blob] = []
         for cnt in contours:
-            if cv2.contourArea(cnt) < p.keep_area_px - 1.0 and len(cnt) < 4:
+            if len(cnt) < 4 and cv2.contourArea(cnt) < p.keep_area_px - 1.0:
                 continue
             x, y, w, h = cv2.boundingRect(cnt)
             # region of interest with a margin for the occluder test
             X0, Y0 = max(0, x - margin), max(0, y - margin)
             X1, Y1 = min(shape[1], x + w + margin), min(shape[0], y + h + margin)
-            roi = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
-            cv2.drawContours(roi, [cnt], -1, 1, cv2.FILLED, offset=(-X0, -Y0))
-            pieces = [roi]
-            if p.split_touching:
-                ha = float(cv2.contourArea(cv2.convexHull(cnt)))
-                if ha > 0 and cv2.contourArea(cnt) / ha < p.split_solidity:
-                    pieces = _split(roi, p.split_peak, p.split_min_radius_px)
-            split = len(pieces) > 1
-            for piece in pieces:
-                others = union[Y0:Y1, X0:X1] & (1 - piece)
-                if split:
-                    cs, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-                    if not cs:
-                        continue
-                    c = max(cs, key=cv2.contourArea) + np.array([X0, Y0], np.int32)
-                else:
-                    c = cnt
-                b = _blob(piece, (X0, Y0, X1 - X0, Y1 - Y0), c, others, thr, shape, split, depth, rng, p)
-                if b is not None:
-                    out.append(b)
+            piece = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
+            cv2.drawContours(piece, [cnt], -1, 1, cv2.FILLED, offset=(-X0, -Y0))
+            found += _measure(cnt, piece, _Roi(X0, Y0, union, shape), thr, depth, rng, p)
+        out += _merge_fragments(found) if p.merge_fragments else found
     out.sort(key=lambda b: -b.area_px2)
     return out
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from harvest_servo.config.load import ConfigKeyError
+from harvest_servo.config.load import ConfigKeyError, fault_problems
 from harvest_servo.config.presets import (
     camera_section,
     pose_of,
@@ -34,11 +34,15 @@ from harvest_servo.config.presets import (
     to_citrus_timing,
     to_limits,
     to_pose,
+    to_predictive_gains,
     to_robust_gains,
+    to_sway_model,
     to_switching,
 )
-from harvest_servo.config.schema import RunConfig
+from harvest_servo.config.schema import RunConfig, fault_models
+from harvest_servo.control.predictive_robust import PredictiveRobustController
 from harvest_servo.experiments.mehta2016.arm import ArmCameraBody, ArmTwistRobot
+from harvest_servo.faults.compose import with_faults
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.logs.runlog import (
     DetectionSeries,
@@ -52,6 +56,8 @@ from harvest_servo.logs.runlog import (
 from harvest_servo.robots.chain import KinematicChain
 from harvest_servo.robots.panda import panda
 from harvest_servo.runs.result import RunResult
+from harvest_servo.safety.servo_safety import build_safety_stage, completed_safety_configured
+from harvest_servo.safety.singularity import camera_jacobian
 from harvest_servo.scenarios.citrus import citrus_runner
 from harvest_servo.stages.records import Command, JointCommand, Phase, RobotState, Status
 from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
@@ -59,6 +65,8 @@ from harvest_servo.worlds.citrus_metrics import citrus_trace_metrics
 from harvest_servo.worlds.citrus_recorder import CitrusTraceRecorder, Trace
 from harvest_servo.worlds.citrus_world import CitrusWorld
 
+#: config camera name -> the citrus runner's camera stage name
+CITRUS_CAMERA_STAGES = {"hand": "cih", "fixed": "fixed"}
 STEADY_WINDOW_S = 2.0
 DEPTH_BALL_M = 0.01
 CITRUS_COLOR = (1.0, 0.55, 0.0, 1.0)
@@ -164,6 +172,29 @@ def citrus_log(cfg: RunConfig, trace: Trace, rec: CitrusLogRecorder, chain: Kine
                    "seed": str(cfg.seed)})
 
 
+def _fruit_baseline(cfg: RunConfig, cam: Any, switching: Any, batch: int, limits: Any) -> Any:
+    """``controller.kind`` fruit_ibvs / fruit_pbvs with ``controller.ibvs``'s gain (``adaptive`` if set, else
+    ``lambda_``) and interaction matrix, ``alpha`` of ``controller.gains``."""
+    from harvest_servo.control.fruit_ibvs import FruitIbvs, FruitIbvsGains
+    from harvest_servo.control.fruit_pbvs import FruitPbvs, FruitPbvsGains
+
+    ib = cfg.controller.ibvs
+    gain = tuple(ib.adaptive) if ib.adaptive is not None else ib.lambda_
+    alpha = cfg.controller.gains.alpha
+    if cfg.controller.kind == "fruit_ibvs":
+        return FruitIbvs(cam, FruitIbvsGains(gain, ib.interaction, alpha), switching, batch, limits=limits)
+    return FruitPbvs(cam, FruitPbvsGains(gain, alpha), switching, batch, limits=limits)
+
+
+def citrus_faults(cfg: RunConfig) -> tuple[Any, ...]:
+    """The fault models of ``cfg.faults`` for the citrus runner (:mod:`harvest_servo.faults`); a fault that cannot
+    act in this world raises :class:`ConfigKeyError` naming ``faults[i].kind`` (or ``faults[i].camera``)."""
+    problems = fault_problems(cfg)
+    if problems:
+        raise ConfigKeyError(problems)
+    return fault_models(cfg, CITRUS_CAMERA_STAGES)
+
+
 def run_citrus_config(cfg: RunConfig, *, log: bool = True, progress: bool = False) -> RunResult:
     """One closed-loop run of ``cfg`` (world ``citrus_kinematic``); the noise draws from ``default_rng(cfg.seed)``.
 
@@ -205,10 +236,21 @@ def run_citrus_config(cfg: RunConfig, *, log: bool = True, progress: bool = Fals
         kw["camera_pose0"] = SE3(P.R[None], P.t[None])
     runner = citrus_runner(scene, cam, gains, switching, timing, limits=limits, fixed_camera=fixed, recorder=rec,
                            depth_range_m=tuple(cfg.estimator.depth_range_m), **kw)
+    if cfg.controller.kind == "predictive_robust":  # ours: the same stages, our controller in place of (12)+(20)+(23)
+        runner.controller = PredictiveRobustController(cam, to_predictive_gains(cfg), switching, scene.batch,
+                                                       model=to_sway_model(cfg), limits=limits)
+    elif cfg.controller.kind in ("fruit_ibvs", "fruit_pbvs"):  # the classic baselines on the fruit
+        runner.controller = _fruit_baseline(cfg, cam, switching, scene.batch, limits)
+    if completed_safety_configured(cfg.safety):  # the kinematic world has no scene to monitor: no distance
+        runner.safety = build_safety_stage(limits, cfg.safety, jacobian=None if chain is None
+                                           else camera_jacobian(chain, cam_in_flange))
+    runner = with_faults(runner, citrus_faults(cfg), cfg.seed)
     summary = runner.run(np.random.default_rng(cfg.seed), progress=progress)
     trace = summary.record
     m: dict[str, Any] = {"world": cfg.world.kind, "robot": cfg.robot.kind, "controller": cfg.controller.kind,
                          "seed": cfg.seed, "duration_s": float(trace.t[-1])}
+    if cfg.faults:
+        m["faults"] = ",".join(f.kind for f in cfg.faults)
     m.update(citrus_trace_metrics(trace, 0, cam, switching.z_d, float(np.max(gains.alpha)), scene.fruit.radius,
                                   STEADY_WINDOW_S, DEPTH_BALL_M))
     m["initial_image_error_px"] = float(np.linalg.norm(trace.p_true[0, 0] - cam.principal_point))
@@ -249,4 +291,4 @@ def _errors_figure(path: Path, trace: Trace, cam: Any, z_d: float) -> None:
     save(fig, path)
 
 
-__all__ = ["CitrusLogRecorder", "citrus_log", "run_citrus_config"]
+__all__ = ["CITRUS_CAMERA_STAGES", "CitrusLogRecorder", "citrus_faults", "citrus_log", "run_citrus_config"]

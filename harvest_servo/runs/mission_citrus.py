@@ -64,7 +64,7 @@ from harvest_servo.logs.runlog import (
     TransformSeries,
     camera_frame,
 )
-from harvest_servo.mission.fruit_map import MappedFruit, Observation, observe
+from harvest_servo.mission.fruit_map import FruitMap, MappedFruit, Observation, observe
 from harvest_servo.mission.mission import Mission, MissionFailure, MissionReport, MissionStep, SkillResult
 from harvest_servo.perception.color_detector import CITRUS_RIPE, FOLIAGE, ColorDetector, ColorThresholds
 from harvest_servo.perception.segmentation import SegmentationPerception
@@ -81,6 +81,19 @@ from harvest_servo.worlds.mj.grove import GroveParams
 
 #: Servo rate of the grip / detach / retrieve / drop skills (Hz; the physics rate must be a multiple).
 CONTROL_HZ = 60.0
+#: The map's position floor per observation (m, :func:`observe`'s ``sigma_m``): the fruit swings on its stem between
+#: views (the stems start 10 deg out and the wind keeps them moving: 1-3 cm at the fruit), and the size-based depth
+#: carries the fruit's own size spread.
+SWAY_SIGMA_M = 0.02
+#: Relative depth error of the depth from size (:func:`observe`'s ``sigma_z_rel``): the grove's fruit scale spread
+#: (5 % std) and the boundary fit under partial occlusion.
+DEPTH_SIGMA_REL = 0.08
+#: A fruit the hand camera sees on the way joins the map only this far (m) from every mapped fruit (1.5 diameters of
+#: the nominal orange): nearer, it is ambiguous (:class:`FruitMap`).
+NEW_FRUIT_SEPARATION_M = 0.12
+#: The mission maps fruit within this margin (m) of the grove's reach box (``GroveParams.fruit_box``: where the arm
+#: can pick): what the cameras see beyond it (fruit out of reach, harvested fruit on the ground) is not a target.
+REACH_MARGIN_M = 0.1
 #: Sampling rate of the mission's run log and video (Hz of simulated time).
 LOG_HZ = 10.0
 #: The fruit counts as out of the jaws after this long without a jaw contact (s).
@@ -132,9 +145,11 @@ class _DetectionTap:
     def __init__(self, inner: Any) -> None:
         self.inner = inner
         self.last: list[tuple[float, float, float, str]] = []
+        self.last_detections: tuple[Any, ...] = ()
 
     def detect(self, frame: Any, rng: np.random.Generator) -> tuple[Any, ...]:
         dets = tuple(self.inner.detect(frame, rng))
+        self.last_detections = dets
         self.last = [(float(np.asarray(d.centroid_px).reshape(-1)[0]), float(np.asarray(d.centroid_px).reshape(-1)[1]),
                       float(np.sqrt(max(float(np.asarray(d.area_px2).reshape(-1)[0]), 0.0) / np.pi)), str(d.label))
                      for d in dets if bool(np.asarray(d.valid).reshape(-1)[0])]
@@ -250,6 +265,7 @@ class CitrusSkills:
         self._skill = ""
         self._step = MissionStep.SURVEY
         self._taps: dict[str, _DetectionTap] = {}
+        self._hand_views: list[tuple[float, SE3, tuple[Any, ...]]] = []
         m = w.model
         self._jaws = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in w.arm_info.jaw_geom_names]
         self._fruit_geom = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f.geom) for f in w.grove.fruit])
@@ -345,6 +361,9 @@ class CitrusSkills:
         tr.step.append(self._step)
         tr.status.append(status)
         dets = detections if detections is not None else {n: list(tap.last) for n, tap in self._taps.items()}
+        if self._step is MissionStep.APPROACH and HAND in self._taps and self._taps[HAND].last_detections:
+            self.model_arm.set_q(w.body.q)  # the robot's own kinematics at the encoders, not the truth
+            self._hand_views.append((t, self.model_arm.camera_pose(), self._taps[HAND].last_detections))
         for name in (HAND, FIXED):
             tr.detections[name].append(dets.get(name, []))
         if not self.video:
@@ -387,6 +406,10 @@ class CitrusSkills:
         return lost
 
     # --- Skills -----------------------------------------------------------------------------------------------
+    def _in_reach(self, o: Observation) -> bool:
+        lo, hi = (np.asarray(c, float) for c in self.world.grove.params.fruit_box)
+        return bool(np.all(o.mean >= lo - REACH_MARGIN_M) and np.all(o.mean <= hi + REACH_MARGIN_M))
+
     def survey(self) -> SkillResult:
         w = self.world
         rng = np.random.default_rng([self.seed, 7])
@@ -401,7 +424,8 @@ class CitrusSkills:
                 area = float(np.asarray(d.area_px2).reshape(-1)[0])
                 z = float(depth_from_area(area, cam, CITRUS))
                 uv = np.asarray(d.centroid_px, float).reshape(2)
-                obs.append(observe(cam, pose, uv, z, label=d.label, camera_name=FIXED, stamp_s=w.time_s))
+                obs.append(observe(cam, pose, uv, z, sigma_z_rel=DEPTH_SIGMA_REL, sigma_m=SWAY_SIGMA_M, label=d.label,
+                                   camera_name=FIXED, stamp_s=w.time_s))
                 seen.append((float(uv[0]), float(uv[1]), float(np.sqrt(area / np.pi)), str(d.label)))
         else:
             for d in SegmentationPerception(min_pixels=20.0).detect(frame, rng):
@@ -412,13 +436,15 @@ class CitrusSkills:
                     continue
                 z = float(depth_from_area(area, cam, CITRUS))
                 uv = np.asarray(d.centroid_px, float).reshape(2)
-                obs.append(observe(cam, pose, uv, z, label=FruitClass.FRUIT, camera_name=FIXED, stamp_s=w.time_s))
+                obs.append(observe(cam, pose, uv, z, sigma_z_rel=DEPTH_SIGMA_REL, sigma_m=SWAY_SIGMA_M,
+                                   label=FruitClass.FRUIT, camera_name=FIXED, stamp_s=w.time_s))
                 seen.append((float(uv[0]), float(uv[1]), float(np.sqrt(area / np.pi)), str(FruitClass.FRUIT)))
         self._skill = "survey"
         self._tick("survey", detections={FIXED: seen})
         # one frame period: the arm holds still meanwhile
         w.apply(JointCommand(velocity=np.zeros(self.chain.n)))
         w.step(self.period)
+        obs = [o for o in obs if self._in_reach(o)]
         self.events.append({"skill": "survey", "detected": len(obs), "t": w.time_s,
                             "means": [o.mean.tolist() for o in obs], "truth": w.truth().fruits_b.copy()})
         return SkillResult(True, self.period, observations=tuple(obs))
@@ -485,8 +511,10 @@ class CitrusSkills:
         controller.reset()
         safety.reset()
         self._approach_k += 1
+        self._hand_views = []
         summary = runner.run(np.random.default_rng([self.seed, 11, self._approach_k]), reset=False)
         self._taps = {}
+        seen = self._hand_observations()
         w.apply(JointCommand(velocity=np.zeros(self.chain.n)))
         duration = summary.time_s + self.period
         w.step(self.period)  # the last tick's command held for one period
@@ -496,9 +524,34 @@ class CitrusSkills:
         off = np.where(xc[:, 2] > 0, np.hypot(xc[:, 0], xc[:, 1]), np.inf)
         self.reached = int(np.argmin(off)) if np.isfinite(off).any() else None
         if summary.stopped_early:
-            return SkillResult(True, duration)
+            return SkillResult(True, duration, observations=seen)
         lost = bool(rec.valid) and not rec.valid[-1]
-        return SkillResult(False, duration, MissionFailure.TARGET_LOST if lost else MissionFailure.TIMEOUT)
+        return SkillResult(False, duration, MissionFailure.TARGET_LOST if lost else MissionFailure.TIMEOUT,
+                           observations=seen)
+
+    def _hand_observations(self) -> tuple[Observation, ...]:
+        """What the hand camera saw on the way, for the map: the fruit of the approach's middle logged frame
+        with a detection (half-way in: closer than the survey, the target not yet filling the image), each whole
+        in the image (not touching its border), at the depth from its size (5)-(6) and the camera pose of the
+        arm's own kinematics."""
+        if not self._hand_views:
+            return ()
+        t, pose, dets = self._hand_views[len(self._hand_views) // 2]
+        cam = self.setup.hand_camera
+        out = []
+        for d in dets:
+            border = np.asarray(d.extra.get("touches_border", False)).reshape(-1)
+            area = float(np.asarray(d.area_px2).reshape(-1)[0])
+            if not bool(np.asarray(d.valid).reshape(-1)[0]) or bool(border[0]) or not area > 0:
+                continue
+            z = float(depth_from_area(area, cam, CITRUS))
+            if not np.isfinite(z) or z <= 0:
+                continue
+            o = observe(cam, pose, np.asarray(d.centroid_px, float).reshape(2), z, sigma_z_rel=DEPTH_SIGMA_REL,
+                        sigma_m=SWAY_SIGMA_M, label=d.label, camera_name=HAND, stamp_s=t)
+            if self._in_reach(o):
+                out.append(o)
+        return tuple(out)
 
     def _grip(self) -> SkillResult:
         w = self.world
@@ -605,7 +658,8 @@ def run_citrus_mission(grove: GroveParams, *, seed: int = 0, perception: str = "
     world.reset(np.random.default_rng([seed, 1]))
     skills = CitrusSkills(world, cfg, perception=perception, seed=seed, video=video, **skill_options)
     start = world.arm.tcp_pose(world.data).t.copy()
-    mission = Mission(skills, start_m=tuple(start), max_attempts=max_attempts)
+    mission = Mission(skills, start_m=tuple(start), max_attempts=max_attempts,
+                      map=FruitMap(new_fruit_separation_m=NEW_FRUIT_SEPARATION_M))
     t0 = time.perf_counter()
     try:
         report = mission.run(present=grove.n_fruit)

@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from harvest_servo.errors import require_range
+from harvest_servo.perception.tomato_pixels import TomatoPerception
 from harvest_servo.runs.simulate_greenhouse import simulate_greenhouse
 from harvest_servo.runs.simulation import SimulationResult
 from harvest_servo.worlds.mj.greenhouse import GreenhouseParams, add_greenhouse
@@ -46,16 +47,20 @@ def mission_metrics(result: SimulationResult, present: int) -> dict[str, Any]:
 
 
 def run_greenhouse_mission(params: GreenhouseParams, *, seed: int = 0, gain: float = 0.2, max_iterations: int = 10,
-                           max_attempts: int = 2, max_events: int | None = None, video: bool = True
+                           max_attempts: int = 2, max_events: int | None = None, video: bool = True,
+                           perception: TomatoPerception = TomatoPerception.COLOR, resolution_scale: float = 1.0
                            ) -> tuple[SimulationResult, dict[str, Any]]:
     """Run the mission: a fruit is left out of later selections after ``max_attempts`` failed events;
-    ``max_events`` defaults to ``max_attempts`` times the reachable ripe fruit."""
+    ``max_events`` defaults to ``max_attempts`` times the reachable ripe fruit; ``perception`` the detectors
+    (default the colour detector on the rendered pixels; ``MODEL`` the seed's confidence model);
+    ``resolution_scale`` the cameras' resolution (fraction of 640x480)."""
     present = reachable_ripe(params)
     require_range("max_attempts", max_attempts, 1, 100)
     n = int(require_range("max_events", max(1, max_attempts * present) if max_events is None else max_events, 1,
                           10_000))
     result = simulate_greenhouse(params=params, n_events=n, seed=seed, gain=gain, max_iterations=max_iterations,
-                                 video=video, max_attempts_per_fruit=max_attempts)
+                                 video=video, max_attempts_per_fruit=max_attempts, perception=perception,
+                                 resolution_scale=resolution_scale)
     return result, mission_metrics(result, present)
 
 

@@ -17,22 +17,28 @@ the renderer's ground truth:
   (towards -y) looking at a random front-row tomato; the level maps to ``leaves_per_plant`` through the table
   :data:`GREENHOUSE_LEAVES` (interpolated, calibrated the same way). Either way the *measured* mean occluded
   fraction is reported as ``occlusion_measured``.
-* **Ground truth** (two segmentation renders: as seen, and with the occluder groups 1-3 hidden): per fruit its
-  visible and unoccluded pixel counts (visible fraction = their ratio), the centroid of its unoccluded silhouette
-  (the true image centre of the whole fruit) and its true depth (the centre's ``z`` in the optical frame).
-  Fruit with fewer than ``min_pixels`` unoccluded pixels are not in view; fruit whose unoccluded silhouette
-  touches the image border are *clipped*: "don't care" (a detection on one is neither a hit nor a false positive,
-  they are in no statistic), since no detector can know their full size.
+* **Ground truth.** Per fruit its *full silhouette*: the exact image of its ellipsoid (sphere) under the pinhole
+  camera (the projected dual quadric ``C* = P Q* P^T``, rasterised at the pixel centres), i.e. the fruit as if
+  nothing hid it, *other fruit included*; its centroid is the true image centre of the whole fruit and its pixel
+  count in the image the full area. The *visible* pixels are the fruit's own pixels in the segmentation render as
+  seen (leaves, stems, branches and other fruit in front); visible fraction = visible / full (so a fruit half
+  behind another fruit is 50 % visible: a cluster is occlusion, the renderer's ``visible_fraction`` keeps fruit in
+  its second pass and would call it unoccluded). True depth: the centre's ``z`` in the optical frame.
+  Fruit with fewer than ``min_pixels`` full pixels in the image are not in view; fruit whose full silhouette
+  reaches the image border are *clipped*. Both are "don't care" (no detector can know their full size): a
+  detection on one (matched to it, or with its centroid inside its silhouette) is neither a hit nor a false
+  positive, and they are in no statistic.
 * **Detectors.** ``color``: :class:`~harvest_servo.perception.color_detector.ColorDetector` on the RGB image
   (boundary fit on; ``area_px2`` the fitted full area, the visible area in ``extra``); ``segmentation``: the
   rendered-camera detector (:class:`~harvest_servo.perception.segmentation.SegmentationPerception`'s input), one
   detection per fruit with at least ``min_pixels`` visible pixels at the centroid / area of the visible silhouette.
-* **Matching.** A detection can match a fruit when its centroid lies inside the fruit's unoccluded silhouette or
+* **Matching.** A detection can match a fruit when its centroid lies inside the fruit's full silhouette or
   within the fruit's projected radius of its centre; the assignment is the Hungarian one minimising the centroid
-  distance (``scipy.optimize.linear_sum_assignment``).
+  distance (``scipy.optimize.linear_sum_assignment``). An unmatched detection is a false positive unless its
+  centroid lies in a don't-care fruit's silhouette.
 * **Metrics** per level and detector: precision, recall (all fruit in view), ``recall_70`` / ``precision_70``
   (fruit at least 70 % visible; detections matched to fruit less visible than that are left out of precision),
-  centroid error median / p95 (px, matched detections against the unoccluded centroid), median absolute depth
+  centroid error median / p95 (px, matched detections against the full silhouette's centroid), median absolute depth
   error (%) of (5)-(6) (:func:`~harvest_servo.analysis.depth_from_size.depth_from_area`, the variety's mean size)
   from the detector's area and from the visible area ("without the fit"). Values that cannot be computed are
   ``None`` (the result is JSON-safe).
@@ -96,6 +102,7 @@ class ScoredScene:
     visible_centroid_px: np.ndarray
     camera: PinholeCamera
     fruit: FruitGeometry
+    silhouette: np.ndarray
 
     @property
     def fraction(self) -> np.ndarray:
@@ -186,25 +193,78 @@ def render_scene(world: str, level: float, seed: int, camera: PinholeCamera = ME
 
     vis_own, own = owners(f1.seg), owners(f0.seg)
     H, W = own.shape
-    vcount = np.bincount(vis_own[vis_own >= 0], minlength=F)[:F]
-    ucount = np.maximum(np.bincount(own[own >= 0], minlength=F)[:F], vcount)
-    rows, cols = np.mgrid[0:H, 0:W]
+    vcount = np.bincount(vis_own[vis_own >= 0], minlength=F)[:F].astype(float)
+    sil = np.zeros((F, H, W), bool)
     centre = np.full((F, 2), np.nan)
     vcentre = np.full((F, 2), np.nan)
     clipped = np.zeros(F, bool)
+    rows, cols = np.mgrid[0:H, 0:W]
     for k in range(F):
-        m = own == k
-        if m.any():
-            centre[k] = cols[m].mean(), rows[m].mean()
-            clipped[k] = bool(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+        g = int(gid[k])
+        sil[k], clipped[k] = _silhouette(camera, pose, data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3),
+                                         _semi_axes(model, g), (H, W))
+        if sil[k].any():
+            centre[k] = cols[sil[k]].mean(), rows[sil[k]].mean()
         mv = vis_own == k
         if mv.any():
             vcentre[k] = cols[mv].mean(), rows[mv].mean()
+    full = sil.reshape(F, -1).sum(1).astype(float)
+    # the tessellated render is a little inside the exact silhouette: a visible count never exceeds the full one
+    full = np.maximum(full, vcount)
     R, t = pose.R, pose.t
     z = (centres - t) @ R[:, 2]
     radius_px = camera.fx * radii / np.maximum(z, 1e-6)
-    return ScoredScene(f1.rgb, vcount.astype(float), ucount.astype(float), centre, radius_px, z, clipped, own,
-                       vcentre, camera, fruit)
+    return ScoredScene(f1.rgb, vcount, full, centre, radius_px, z, clipped, own, vcentre, camera, fruit, sil)
+
+
+def _semi_axes(model: object, g: int) -> np.ndarray:
+    import mujoco
+
+    size = np.asarray(model.geom_size[g], float)  # type: ignore[attr-defined]
+    if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_SPHERE):  # type: ignore[attr-defined]
+        return np.full(3, size[0])
+    return size
+
+
+def _silhouette(camera: PinholeCamera, pose: object, centre_w: np.ndarray, R_w: np.ndarray, semi: np.ndarray,
+                shape: tuple[int, int]) -> tuple[np.ndarray, bool]:
+    """The exact image of an ellipsoid (centre, rotation, semi-axes in the world frame, m) seen from the optical
+    frame ``pose`` (camera to world): the dual conic ``C* = P Q* P^T`` of the projected dual quadric, rasterised
+    at the pixel centres. Returns the ``(H, W)`` mask and whether the silhouette reaches past the image border
+    (``False`` and an empty mask for an ellipsoid behind the camera)."""
+    H, W = shape
+    K = np.array([[camera.fx, 0.0, camera.u0], [0.0, camera.fy, camera.v0], [0.0, 0.0, 1.0]])
+    Rc, tc = np.asarray(pose.R, float), np.asarray(pose.t, float)  # type: ignore[attr-defined]
+    P = K @ np.hstack([Rc.T, -(Rc.T @ tc)[:, None]])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R_w, centre_w
+    Qd = T @ np.diag([*(np.asarray(semi, float) ** 2), -1.0]) @ T.T
+    Cd = P @ Qd @ P.T
+    mask = np.zeros((H, W), bool)
+    if (Rc.T @ (np.asarray(centre_w) - tc))[2] <= float(np.max(semi)) or Cd[2, 2] >= 0:
+        return mask, False  # behind / around the camera: not an ellipse in the image
+
+    def span(i: int) -> tuple[float, float]:
+        # tangent lines x_i = s: l = e_i - s e_3 with l^T C* l = 0
+        a, b, c = Cd[2, 2], -2.0 * Cd[i, 2], Cd[i, i]
+        disc = max(b * b - 4.0 * a * c, 0.0)
+        r = sorted(((-b - np.sqrt(disc)) / (2 * a), (-b + np.sqrt(disc)) / (2 * a)))
+        return float(r[0]), float(r[1])
+
+    (u_lo, u_hi), (v_lo, v_hi) = span(0), span(1)
+    clipped = u_lo < 0.0 or v_lo < 0.0 or u_hi > W - 1.0 or v_hi > H - 1.0
+    a0, a1 = max(0, math.ceil(u_lo)), min(W - 1, math.floor(u_hi))
+    b0, b1 = max(0, math.ceil(v_lo)), min(H - 1, math.floor(v_hi))
+    if a0 > a1 or b0 > b1:
+        return mask, clipped
+    C = np.linalg.inv(Cd)
+    uu, vv = np.meshgrid(np.arange(a0, a1 + 1, dtype=float), np.arange(b0, b1 + 1, dtype=float))
+    x = np.stack([uu, vv, np.ones_like(uu)], -1)
+    q = np.einsum("...i,ij,...j->...", x, C, x)
+    c = Cd[:, 2] / Cd[2, 2]  # the centre: the pole of the line at infinity
+    inside = np.sign(float(c @ C @ c))
+    mask[b0:b1 + 1, a0:a1 + 1] = np.sign(q) == inside
+    return mask, clipped
 
 
 @dataclass(frozen=True)
@@ -215,19 +275,30 @@ class _Det:
 
 
 def _detect_color(scene: ScoredScene, world: str, rng: np.random.Generator) -> list[_Det]:
-    from harvest_servo.perception.color_detector import TOMATO_RIPE, TOMATO_UNRIPE, ColorDetector
+    from harvest_servo.perception.color_detector import FOLIAGE, STEM, TOMATO_RIPE, TOMATO_UNRIPE, ColorDetector
 
     classes = (CITRUS_RIPE,) if world == "citrus" else (TOMATO_RIPE, TOMATO_UNRIPE)
     out = []
-    for b in ColorDetector(classes=classes).blobs(scene.rgb, rng=rng):
+    for b in ColorDetector(classes=classes, occluders=(FOLIAGE, STEM)).blobs(scene.rgb, rng=rng):
         if b.area_px2 >= 30.0:
             out.append(_Det(np.asarray(b.centroid_px, float), float(b.area_px2), float(b.visible_area_px2)))
     return out
 
 
-def _detect_segmentation(scene: ScoredScene, min_pixels: float = 20.0) -> list[_Det]:
+def _detect_segmentation(scene: ScoredScene, min_pixels: float = 30.0) -> list[_Det]:
     return [_Det(scene.visible_centroid_px[k].copy(), float(scene.visible_px[k]), float(scene.visible_px[k]))
             for k in range(len(scene.visible_px)) if scene.visible_px[k] >= min_pixels]
+
+
+def _inside(scene: ScoredScene, p: np.ndarray) -> np.ndarray:
+    """``(F,) bool``: which fruit's full silhouette holds the pixel nearest to ``p`` (px)."""
+    H, W = scene.owner.shape
+    if not np.all(np.isfinite(p)):
+        return np.zeros(len(scene.silhouette), bool)
+    u, v = round(float(p[0])), round(float(p[1]))
+    if not (0 <= u < W and 0 <= v < H):
+        return np.zeros(len(scene.silhouette), bool)
+    return scene.silhouette[:, v, u].copy()
 
 
 def _match(dets: list[_Det], scene: ScoredScene, in_view: np.ndarray) -> dict[int, int]:
@@ -237,15 +308,13 @@ def _match(dets: list[_Det], scene: ScoredScene, in_view: np.ndarray) -> dict[in
     fr = np.flatnonzero(in_view)
     if not dets or fr.size == 0:
         return {}
-    H, W = scene.owner.shape
     big = 1e9
     cost = np.full((len(dets), fr.size), big)
     for i, d in enumerate(dets):
-        u, v = round(float(d.centroid[0])), round(float(d.centroid[1]))
-        inside = scene.owner[v, u] if 0 <= u < W and 0 <= v < H else -1
+        inside = _inside(scene, d.centroid)
         for j, k in enumerate(fr):
             dist = float(np.linalg.norm(d.centroid - scene.centre_px[k]))
-            if inside == k or dist <= scene.radius_px[k]:
+            if inside[k] or dist <= scene.radius_px[k]:
                 cost[i, j] = dist
     ri, ci = linear_sum_assignment(cost)
     return {int(i): int(fr[j]) for i, j in zip(ri, ci, strict=True) if cost[i, j] < big}
@@ -278,7 +347,7 @@ def _score(world: str, level: float, detector: str, scenes: list[ScoredScene], s
         counted = in_view & ~sc.clipped
         frac = sc.fraction
         occl += list(1.0 - frac[counted])
-        dets = _detect_color(sc, world, rng) if detector == "color" else _detect_segmentation(sc)
+        dets = _detect_color(sc, world, rng) if detector == "color" else _detect_segmentation(sc, min_pixels)
         match = _match(dets, sc, in_view)
         n_fruit += int(counted.sum())
         ge70 = counted & (frac >= 0.7)
@@ -286,6 +355,8 @@ def _score(world: str, level: float, detector: str, scenes: list[ScoredScene], s
         for i, d in enumerate(dets):
             k = match.get(i)
             if k is None:
+                if np.any(_inside(sc, d.centroid) & ~counted):
+                    continue  # on a clipped or too small fruit: don't care
                 fp += 1
                 n_det += 1
                 continue

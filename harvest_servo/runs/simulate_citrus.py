@@ -56,7 +56,10 @@ from harvest_servo.report.video import Overlay, draw_overlay, encode_jpeg, side_
 from harvest_servo.robots.panda import panda
 from harvest_servo.runner import Runner, Timing
 from harvest_servo.runs.simulation import FruitOutcome, SimulationResult
+from harvest_servo.safety.collision import DistanceProvider
 from harvest_servo.safety.limits import TwistLimits
+from harvest_servo.safety.servo_safety import build_safety_stage
+from harvest_servo.safety.singularity import camera_jacobian
 from harvest_servo.safety.stage import SafetyStage
 from harvest_servo.stages.records import (
     Command,
@@ -69,6 +72,7 @@ from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
 from harvest_servo.worlds.mj.arm import PANDA_CAM_IN_FLANGE
 from harvest_servo.worlds.mj.camera_stage import MjCamera
 from harvest_servo.worlds.mj.citrus_world import MjCitrusSetup, MjCitrusWorld, look_at
+from harvest_servo.worlds.mj.distance import ROBOT_GROUP, SCENE_GROUPS_GROVE, MjDistance, geoms_in_groups
 from harvest_servo.worlds.mj.grove import GroveParams
 
 HAND, FIXED = "cih", "fixed"
@@ -93,19 +97,33 @@ def approach_perception(perception: str, acquire_near_px: tuple[float, float]) -
     return {HAND: detector(), FIXED: TargetTracker(detector(), acquire_near_px=acquire_near_px)}
 
 
-def approach_stages(setup: MjCitrusSetup, cfg: RunConfig) -> tuple[CitrusEstimator, StopWhenHalted, SafetyStage]:
+def approach_stages(setup: MjCitrusSetup, cfg: RunConfig, distance: DistanceProvider | None = None
+                    ) -> tuple[CitrusEstimator, StopWhenHalted, SafetyStage]:
     """The approach's estimator (the fixed camera localising by size), controller (rotate-then-translate with the
     configuration's gains, halting at the IR switch, ending the episode there) and safety stage (the
-    configuration's limits, at most the library's 0.5 m/s and 1 rad/s on a real arm)."""
+    configuration's limits, at most the library's 0.5 m/s and 1 rad/s on a real arm, and the completed safety
+    parts it configures: the Panda's camera Jacobian for the singularity rule, ``distance`` (e.g.
+    :class:`~harvest_servo.worlds.mj.distance.MjDistance`) for the collision rule)."""
     cam = setup.hand_camera
     switching = replace(to_switching(cfg), halt_on_proximity=True)
     estimator = CitrusEstimator(cam, CITRUS, 1, fixed_camera=(setup.fixed_camera, setup.fixed_pose),
                                 depth_range_m=tuple(cfg.estimator.depth_range_m))
     controller = StopWhenHalted(RotateThenTranslate(cam, to_robust_gains(cfg), switching, 1))
     lim = cfg.safety
-    safety = SafetyStage(TwistLimits(v_max=min(lim.v_max_m_s, 0.5), w_max=min(lim.w_max_rad_s, 1.0),
-                                     timeout_s=lim.timeout_s))
+    safety = build_safety_stage(TwistLimits(v_max=min(lim.v_max_m_s, 0.5), w_max=min(lim.w_max_rad_s, 1.0),
+                                            timeout_s=lim.timeout_s), lim,
+                                jacobian=camera_jacobian(panda(), PANDA_CAM_IN_FLANGE), distance=distance)
     return estimator, controller, safety
+
+
+def scene_distance(world: MjCitrusWorld, cfg: RunConfig) -> MjDistance | None:
+    """The arm-to-grove distance provider (arm geoms against branches, twigs and stems) when the configuration
+    asks for the collision rule, else ``None``."""
+    if cfg.safety.collision_decelerate_m is None:
+        return None
+    m = world.model
+    return MjDistance(m, world.data, geoms_in_groups(m, [ROBOT_GROUP]), geoms_in_groups(m, SCENE_GROUPS_GROVE),
+                      cutoff_m=max(0.5, 2.0 * cfg.safety.collision_decelerate_m))
 
 
 @dataclass(frozen=True)
@@ -244,7 +262,7 @@ def _episode(sim: CitrusSimulation, setup: MjCitrusSetup, world: MjCitrusWorld, 
     u = setup.fixed_camera.project(setup.fixed_pose.apply_inverse(rest[None]))[0][0]
     perception = approach_perception(sim.perception, (float(u[0]), float(u[1])))
     cam = setup.hand_camera
-    estimator, controller, safety = approach_stages(setup, cfg)
+    estimator, controller, safety = approach_stages(setup, cfg, scene_distance(world, cfg))
     robot = ArmTwistRobot(ArmCameraWorld(panda(), q0, PANDA_CAM_IN_FLANGE, period))
     rec = _Recorder([hand, fixed], sim.video)
     timing = Timing(1.0 / sim.physics_hz, period, sim.duration_s)

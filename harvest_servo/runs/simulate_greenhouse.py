@@ -61,6 +61,7 @@ from harvest_servo.logs.runlog import (
     TransformSeries,
     camera_frame,
 )
+from harvest_servo.perception.tomato_pixels import TomatoPerception, pixel_tomato_stages
 from harvest_servo.report.video import Overlay, draw_overlay, encode_jpeg, side_by_side
 from harvest_servo.robots.scara import DislocationSources
 from harvest_servo.runner import Runner
@@ -119,6 +120,7 @@ class _Session:
         self.video_height = int(video_height)
         self.n_events = n_events
         self.trace = _Trace()
+        self.log_images = True  # JPEG images in the log and key frames of the captures
         self.event = 0
         self.last_rgb: dict[str, np.ndarray] = {}
         self.last_dets: dict[str, tuple[Detection, ...]] = {}
@@ -138,7 +140,7 @@ class _Session:
         t = self.world.time_s
         if name == self.placement.controller.config.eih_camera:
             self._eih_capture_t = t
-        if frame.image is not None:
+        if frame.image is not None and self.log_images:
             self.last_rgb[name] = frame.image
             ts, data = self.trace.images.setdefault(name, ([], []))
             ts.append(t)
@@ -363,9 +365,14 @@ class GreenhouseAssembly:
 def assemble_greenhouse(params: GreenhouseParams | None = None, *, gain: float = 0.2, max_iterations: int = 10,
                         resolution_scale: float = 1.0, dislocation: DislocationSources | None = None,
                         extra_leaves: Sequence[ExtraLeaf] = (), rgb: bool = True,
-                        setup: MjGreenhouseSetup | None = None, hook_period_s: float = 0.25) -> GreenhouseAssembly:
+                        setup: MjGreenhouseSetup | None = None, hook_period_s: float = 0.25,
+                        perception: TomatoPerception = TomatoPerception.MODEL) -> GreenhouseAssembly:
     """Build the stages of :func:`simulate_greenhouse` (arguments there); ``setup`` replaces the world's set-up
-    built from ``params``, ``resolution_scale`` and ``extra_leaves`` (its rig must be the scaled one)."""
+    built from ``params``, ``resolution_scale`` and ``extra_leaves`` (its rig must be the scaled one); with
+    ``perception = COLOR`` the cameras always render RGB."""
+    if not isinstance(perception, TomatoPerception):
+        raise InvalidParameterError(f"perception = {perception!r} is not a TomatoPerception; choose one of "
+                                    f"{[m.value for m in TomatoPerception]}")
     params = params or GreenhouseParams()
     rig = scaled_rig(CameraRig(), resolution_scale) if setup is None else setup.rig
     ibvs = DualCameraIbvsConfig(gain=gain, threshold_px=20.0 * rig.eih.width / 640.0,
@@ -377,7 +384,13 @@ def assemble_greenhouse(params: GreenhouseParams | None = None, *, gain: float =
     setup = setup or MjGreenhouseSetup(greenhouse=params, rig=rig, extra_leaves=tuple(extra_leaves))
     world = MjGreenhouseWorld(setup, placement.arm, placement.eth_pose_true, gripper=placement.gripper,
                               time_model=placement.time_model, hook_period_s=hook_period_s)
-    return GreenhouseAssembly(placement, world, world.cameras(rgb=rgb), dict(placement.perception), rig)
+    stages = dict(placement.perception)
+    if perception is TomatoPerception.COLOR:
+        ev = placement.controller.config
+        stages = dict(pixel_tomato_stages(ev.eth_camera, ev.eih_camera,
+                                          resolution_scale=rig.eih.width / CameraRig().eih.width))
+        rgb = True
+    return GreenhouseAssembly(placement, world, world.cameras(rgb=rgb), stages, rig)
 
 
 def simulate_greenhouse(*, params: GreenhouseParams | None = None, n_events: int = 1, seed: int = 0,
@@ -385,7 +398,8 @@ def simulate_greenhouse(*, params: GreenhouseParams | None = None, n_events: int
                         resolution_scale: float = 1.0, dislocation: DislocationSources | None = None,
                         extra_leaves: Sequence[ExtraLeaf] = (), video_period_s: float = 0.25,
                         video_height_px: int = 240, images: bool = True,
-                        max_attempts_per_fruit: int | None = None) -> SimulationResult:
+                        max_attempts_per_fruit: int | None = None,
+                        perception: TomatoPerception = TomatoPerception.MODEL) -> SimulationResult:
     """``n_events`` harvest events of one placement in the MuJoCo greenhouse (module docstring).
 
     ``params`` the greenhouse (default ``GreenhouseParams(seed=seed)``); ``seed`` the detectors' noise
@@ -397,18 +411,22 @@ def simulate_greenhouse(*, params: GreenhouseParams | None = None, n_events: int
     in the log and key frames (RGB passes; False renders segmentation and depth only); ``max_attempts_per_fruit``
     (a mission's retry limit; None: the seed's behaviour, the controller may re-select a fruit it failed on) leaves a
     fruit out of later selections once that many events failed on it (by its ETH image position, not its identity:
-    :meth:`~harvest_servo.estimation.tomato_target.TomatoTargetEstimator.exclude`)."""
+    :meth:`~harvest_servo.estimation.tomato_target.TomatoTargetEstimator.exclude`); ``perception`` the detectors:
+    ``MODEL`` the seed's confidence model on the rendered views (the kinematic system's ``EthTomatoDetector`` /
+    ``EihTomatoDetector``), ``COLOR`` the colour detector on the rendered pixels
+    (:mod:`~harvest_servo.perception.tomato_pixels`)."""
     wall0 = time.perf_counter()
     params = params or GreenhouseParams(seed=seed)
     if n_events < 1:
         raise InvalidParameterError(f"n_events = {n_events} is outside the valid range [1, inf)")
     asm = assemble_greenhouse(params, gain=gain, max_iterations=max_iterations, resolution_scale=resolution_scale,
                               dislocation=dislocation, extra_leaves=extra_leaves, rgb=images or video,
-                              hook_period_s=video_period_s)
+                              hook_period_s=video_period_s, perception=perception)
     placement, world, cams, rig = asm.placement, asm.world, asm.cameras, asm.rig
     setup = world.setup
     session = _Session(world, placement, cams, video=video, video_height=min(video_height_px, rig.eih.height),
                        n_events=n_events)
+    session.log_images = images or video
     world.step_hook = session.hook
     taps = [session.camera(c) for c in cams]
     dets = {name: session.detector(name, d) for name, d in asm.perception.items()}
@@ -461,7 +479,7 @@ def simulate_greenhouse(*, params: GreenhouseParams | None = None, n_events: int
                                 "physics_dt_s": setup.physics_dt, "leaves_per_plant": params.leaves_per_plant,
                                 "plants_per_row": params.plants_per_row, "rows": params.rows,
                                 "extra_leaves": len(extra_leaves), "captures": sum(c.n_captures for c in cams),
-                                "homing_physics_s": homing_s}
+                                "homing_physics_s": homing_s, "perception": perception.value}
     t_log = time.perf_counter()
     log = _runlog(tr, world, rig, settings)
     log_s = time.perf_counter() - t_log

@@ -21,11 +21,15 @@ from typing import Any
 
 import numpy as np
 
+from harvest_servo.config.load import ConfigKeyError, fault_problems
 from harvest_servo.config.presets import to_camera, to_camera_rig
-from harvest_servo.config.schema import RunConfig
+from harvest_servo.config.schema import RunConfig, fault_models
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
 from harvest_servo.control.tomato_event import EventConfig, EventPhase, EventStatus
 from harvest_servo.experiments.wang.event import event_result
+from harvest_servo.faults.base import Stages
+from harvest_servo.faults.camera import CalibrationOffset
+from harvest_servo.faults.compose import apply_faults
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.logs.runlog import FruitSeries, RunLog, ScalarSeries, StatusSeries, TransformSeries, camera_frame
 from harvest_servo.runs.result import RunResult, finite_or_none
@@ -70,6 +74,27 @@ class TomatoLogRecorder:
         return None
 
 
+def apply_tomato_faults(placement: TomatoPlacement, cfg: RunConfig) -> None:
+    """Wrap ``placement``'s cameras and detectors with ``cfg.faults`` (:mod:`harvest_servo.faults`, seeded by
+    ``cfg.seed``); a calibration offset moves the placement's true ETH pose (the Wang dislocation), which the world
+    of every event is built with. A fault that cannot act in this world raises :class:`ConfigKeyError` naming
+    ``faults[i].kind`` (or ``faults[i].camera``)."""
+    if not cfg.faults:
+        return
+    problems = fault_problems(cfg)
+    if problems:
+        raise ConfigKeyError(problems)
+    faults = list(fault_models(cfg, {}))
+    for i, f in enumerate(faults):
+        if isinstance(f, CalibrationOffset):
+            placement.eth_pose_true = f.true_pose(placement.eth_pose_true)
+            faults[i] = None
+    stages = apply_faults(Stages(None, None, tuple(placement.cameras), placement.perception, None), faults,
+                          cfg.seed)
+    placement.cameras = list(stages.cameras)
+    placement.perception = dict(stages.perception)
+
+
 def run_tomato_config(cfg: RunConfig, *, log: bool = True, progress: bool = False) -> RunResult:
     """One harvest event of ``cfg`` (world ``tomato_kinematic``)."""
     del progress  # one event takes milliseconds
@@ -78,6 +103,7 @@ def run_tomato_config(cfg: RunConfig, *, log: bool = True, progress: bool = Fals
     placement = TomatoPlacement(rig=rig, ibvs=DualCameraIbvsConfig(gain=b.dual_camera_gain,
                                                                    eih_rotation_rad=rig.eih_rotation_rad),
                                 event=EventConfig(max_iterations=b.dual_camera_max_iterations))
+    apply_tomato_faults(placement, cfg)
     scene_rng = np.random.default_rng([cfg.world.scene_seed, cfg.seed])
     rng = np.random.default_rng(cfg.seed)
     skipped = 0
@@ -97,6 +123,8 @@ def run_tomato_config(cfg: RunConfig, *, log: bool = True, progress: bool = Fals
         "time_sim_s": round(r.time_sim_s, 6), "t0_sim_s": round(r.t0_sim_s, 6), "time_eq11_s": r.time_eq11_s,
         "leaves_hit": r.leaves_hit, "swallowed_moves": r.swallowed_moves, "scenes_skipped": skipped,
     }
+    if cfg.faults:
+        m["faults"] = ",".join(f.kind for f in cfg.faults)
     runlog = figures = None
     if rec is not None:
         runlog = tomato_log(cfg, run, rec, placement)
@@ -161,4 +189,4 @@ def _errors_figure(path: Path, errors: list[np.ndarray]) -> None:
     save(fig, path)
 
 
-__all__ = ["TomatoLogRecorder", "run_tomato_config", "tomato_log"]
+__all__ = ["TomatoLogRecorder", "apply_tomato_faults", "run_tomato_config", "tomato_log"]

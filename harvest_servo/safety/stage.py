@@ -20,6 +20,28 @@ camera frame; this stage changes its magnitude only, never its direction (except
 
 A scalar twin for one robot (plain floats, the same rules to rounding) is
 :class:`harvest_servo.safety.scalar.ScalarSafety`.
+
+**Completed safety** (issue 10; each part optional, off by default, and when off the stage's numbers are bit for
+bit those of rules 1-3). The full order per trial of a twist command:
+
+0. **Feature loss** (:mod:`~harvest_servo.safety.feature_loss`, ``feature_loss=``): a trial whose hand-camera
+   feature was seen and is lost gets the monitor's twist instead of the controller's (hold: zero, search: a back-off
+   along the camera's -z, abort: zero), status ``FEATURE_HOLD`` / ``FEATURE_SEARCH`` / ``ABORTED``.
+1.-3. Non-finite, stale, saturation as above. With a singularity or collision monitor, a non-finite joint
+   position ``q`` is a non-finite robot state too (``NON_FINITE``).
+4. **Acceleration** (:mod:`~harvest_servo.safety.acceleration`, ``acceleration=``): the change from the previous
+   safe twist is bounded by ``a dt`` (direction of the change kept), status ``ACCELERATION_LIMIT`` where ``OK``.
+5. **Singularity** (:mod:`~harvest_servo.safety.singularity`, ``singularity=``): the twist scaled by the Jacobian
+   condition-number rule, status ``DECELERATE_SINGULARITY`` / ``HALT_SINGULARITY`` / ``LEAVING_SINGULARITY``.
+6. **Collision** (:mod:`~harvest_servo.safety.collision`, ``collision=``): the twist scaled by the distance rule,
+   status ``DECELERATE_COLLISION`` / ``HALT_COLLISION``.
+
+Rules 5-6 only scale (factor in ``[0, 1]``), so the output stays within the limits of rule 3, its direction kept;
+they set their status only where they changed a non-zero twist, over any status except ``HALTED`` (the last rule
+that scaled names the status). Halts (rules 1, 5, 6) are immediate, not acceleration-limited. Joint commands get
+the joint acceleration limit (``joint_acceleration=``) between the speed scaling and the position bounds, status
+``ACCELERATION_LIMIT`` in ``info["joint_status"]``. Every tick the camera latency (capture stamp -> command time,
+:mod:`~harvest_servo.safety.latency`) is sampled: :attr:`SafetyStage.latency`.
 """
 
 from __future__ import annotations
@@ -30,11 +52,23 @@ import numpy as np
 
 from harvest_servo.errors import InvalidParameterError
 from harvest_servo.geometry.twist import Twist
+from harvest_servo.safety.acceleration import (
+    JointAccelerationLimits,
+    TwistAccelerationLimits,
+    limit_change_joints,
+    limit_change_norm,
+)
+from harvest_servo.safety.collision import CollisionMonitor
+from harvest_servo.safety.feature_loss import STATE_STATUS, FeatureLossLimits, FeatureLossMonitor, feature_present
+from harvest_servo.safety.latency import LatencyMonitor
 from harvest_servo.safety.limits import EPS, SHRINK, JointLimits, TwistLimits, saturate_norm, scale_joint_rates
+from harvest_servo.safety.singularity import SingularityMonitor
 from harvest_servo.stages.records import Command, CommandKind, JointCommand, RobotState, Status
 
 _OK, _SAT, _HALTED = int(Status.OK), int(Status.SATURATED), int(Status.HALTED)
 _STALE, _NON_FINITE, _JOINT = int(Status.STALE), int(Status.NON_FINITE), int(Status.JOINT_LIMIT)
+_ACC = int(Status.ACCELERATION_LIMIT)
+_FEATURE_STATUS = np.array([int(Status.OK)] + [int(STATE_STATUS[k]) for k in sorted(STATE_STATUS)])
 _ONES9 = np.ones(9)
 _ONES3 = np.ones(3)
 
@@ -83,23 +117,40 @@ def decelerate(x: np.ndarray, step: float) -> np.ndarray:
 
 
 class SafetyStage:
-    """Limits, staleness and non-finite guards for any controller (batched over trials)."""
+    """Limits, staleness and non-finite guards for any controller (batched over trials); optionally acceleration
+    limits, singularity and collision scaling and feature-loss handling (module docstring)."""
 
-    def __init__(self, limits: TwistLimits | None = None, joints: JointLimits | None = None) -> None:
+    def __init__(self, limits: TwistLimits | None = None, joints: JointLimits | None = None, *,
+                 acceleration: TwistAccelerationLimits | None = None,
+                 joint_acceleration: JointAccelerationLimits | None = None,
+                 singularity: SingularityMonitor | None = None, collision: CollisionMonitor | None = None,
+                 feature_loss: FeatureLossLimits | FeatureLossMonitor | None = None) -> None:
         self.limits = limits or TwistLimits()
         self.joints = joints
+        self.acceleration = acceleration
+        self.joint_acceleration = joint_acceleration
+        self.singularity = singularity
+        self.collision = collision
+        self.feature_loss = FeatureLossMonitor(feature_loss) if isinstance(feature_loss, FeatureLossLimits) \
+            else feature_loss
+        self.latency = LatencyMonitor()
         self._last_v: np.ndarray | None = None
         self._last_w: np.ndarray | None = None
         self._last_setpoint: np.ndarray | None = None
+        self._last_qdot: np.ndarray | None = None
         self.last_joint_status = Status.OK
 
     def reset(self) -> None:
-        self._last_v = self._last_w = self._last_setpoint = None
+        self._last_v = self._last_w = self._last_setpoint = self._last_qdot = None
         self.last_joint_status = Status.OK
+        self.latency.reset()
+        if self.feature_loss is not None:
+            self.feature_loss.reset()
 
     def filter(self, command: Command, estimate: object, robot: RobotState, t: float, dt: float) -> Command:
         if not 0.0 < dt < np.inf:
             raise InvalidParameterError(f"dt = {dt!r} s must be finite and > 0; valid range (0, inf)")
+        self.latency.update(getattr(estimate, "stamp_s", None), t)
         if command.kind is CommandKind.TWIST and command.twist is not None:
             return self._filter_twist(command, estimate, robot, t, dt)
         if command.kind is CommandKind.SETPOINT and command.setpoint_m is not None:
@@ -136,7 +187,23 @@ class SafetyStage:
             self._last_v, self._last_w = np.zeros_like(v), np.zeros_like(w)
         # 1. non-finite command or robot state
         bad = ~(_finite3(v) & _finite3(w) & _pose_finite(robot.camera_pose, B))
+        if (self.singularity is not None or self.collision is not None) and robot.q is not None:
+            qf = np.all(np.isfinite(np.asarray(robot.q, float).reshape(-1, np.shape(robot.q)[-1])), axis=-1)
+            bad |= ~np.broadcast_to(qf, (B,))
         any_bad = bool(bad.any())
+        changed = False
+        # 0. feature loss: hold, back off and search, abort
+        if self.feature_loss is not None:
+            present = feature_present(estimate, B)
+            if present is not None:
+                fs = self.feature_loss.update(present, getattr(estimate, "stamp_s", None), t, status == _HALTED)
+                over = fs != 0
+                if over.any():
+                    fv, fw = self.feature_loss.twist(dt)
+                    v = np.where(over[:, None], fv, v)
+                    w = np.where(over[:, None], fw, w)
+                    status = np.where(over, _FEATURE_STATUS[fs], status)
+                    changed = True
         # 2. stale measurements: decelerate the previous safe command towards zero
         stale = self._stale(estimate, t, B)
         if stale is not None:
@@ -152,14 +219,53 @@ class SafetyStage:
         if sat_v is not None or sat_w is not None:
             sat = sat_v if sat_w is None else (sat_w if sat_v is None else sat_v | sat_w)
             status = np.where((status == _OK) & sat, _SAT, status)
+        if self.acceleration is not None or self.singularity is not None or self.collision is not None:
+            v, w, status, ch = self._complete(v, w, status, bad, robot, dt)
+            changed |= ch
         if any_bad:
             status = np.where(bad, _NON_FINITE, status)
         self._last_v, self._last_w = v, w
-        if stale is None and not any_bad and sat_v is None and sat_w is None:
+        if stale is None and not any_bad and sat_v is None and sat_w is None and not changed:
             return command  # nothing to change (the common case)
         if single:
             v, w, status = v[0], w[0], status[0:1]
         return replace(command, twist=Twist(v, w, tw.frame), status=status)
+
+    def _complete(self, v: np.ndarray, w: np.ndarray, status: np.ndarray, bad: np.ndarray, robot: RobotState,
+                  dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Rules 4-6 (acceleration, singularity, collision) on finite, saturated rows; ``bad`` rows are zero."""
+        changed = False
+        ok = ~bad
+        acc = self.acceleration
+        if acc is not None:
+            assert self._last_v is not None and self._last_w is not None
+            v2, lv = limit_change_norm(self._last_v, v, acc.v_m_s2 * dt)
+            w2, lw = limit_change_norm(self._last_w, w, acc.w_rad_s2 * dt)
+            lim = (lv | lw) & ok
+            if lim.any():
+                v = np.where(lim[:, None], v2, v)
+                w = np.where(lim[:, None], w2, w)
+                status = np.where(lim & (status == _OK), _ACC, status)
+                changed = True
+        for monitor in (self.singularity, self.collision):
+            if monitor is None:
+                continue
+            moving = ok & (np.any(v != 0.0, axis=-1) | np.any(w != 0.0, axis=-1))
+            if not moving.any():
+                break
+            if isinstance(monitor, SingularityMonitor):
+                if robot.q is None:
+                    continue
+                s, st = monitor.scale(robot.q, np.concatenate([v, w], axis=-1))
+            else:
+                s, st = monitor.scale(robot, v, w)
+            act = moving & (st != _OK)
+            if act.any():
+                s = np.where(act, s, 1.0)[:, None]
+                v, w = v * s, w * s
+                status = np.where(act & (status != _HALTED), st, status)
+                changed = True
+        return v, w, status, changed
 
     def _filter_setpoint(self, command: Command, robot: RobotState) -> Command:
         """Per trial: a finite setpoint (and robot pose) passes and becomes the one held; a non-finite one is
@@ -192,8 +298,10 @@ class SafetyStage:
         further out stops); either gives ``JOINT_LIMIT``. Per-row statuses are in ``info["joint_status"]``,
         the worst one in :attr:`last_joint_status`."""
         self.last_joint_status = Status.OK
-        if self.joints is None or jc.velocity is None or q is None:
+        if (self.joints is None and self.joint_acceleration is None) or jc.velocity is None or q is None:
             return jc
+        if self.joints is None:
+            return self._joint_acceleration_only(jc, dt)
         lim = self.joints
         qdot_in = np.asarray(jc.velocity, float)
         qdot = qdot_in.reshape(-1, qdot_in.shape[-1]) if qdot_in.ndim else qdot_in.reshape(1, 1)
@@ -202,6 +310,7 @@ class SafetyStage:
         bad = ~(np.all(np.isfinite(qdot), axis=-1) & np.all(np.isfinite(qq), axis=-1))
         qdot = np.where(bad[:, None], 0.0, qdot)
         qdot, scaled = scale_joint_rates(qdot, lim.qdot_max)
+        qdot, acc = self._limit_joint_change(qdot, bad, dt)
         lo, hi = lim.q_min + lim.margin, lim.q_max - lim.margin
         with np.errstate(invalid="ignore", over="ignore"):
             q_next = qq + qdot * dt
@@ -213,11 +322,45 @@ class SafetyStage:
                 to_hi = np.maximum((hi - qq) / dt, 0.0)
                 qdot = np.where(low, np.maximum(to_lo, -lim.qdot_max), qdot)
                 qdot = np.where(high, np.minimum(to_hi, lim.qdot_max), qdot)
+        status[acc] = _ACC
         status[scaled | np.any(blocked, axis=-1)] = _JOINT
         status[bad] = _NON_FINITE
+        if self.joint_acceleration is not None:
+            self._last_qdot = qdot.copy()
         if np.any(bad):
             self.last_joint_status = Status.NON_FINITE
         elif np.any(status == _JOINT):
             self.last_joint_status = Status.JOINT_LIMIT
+        elif np.any(status == _ACC):
+            self.last_joint_status = Status.ACCELERATION_LIMIT
         info = {**jc.info, "joint_status": status}
         return replace(jc, velocity=qdot.reshape(qdot_in.shape), info=info)
+
+    def _limit_joint_change(self, qdot: np.ndarray, bad: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The joint acceleration limit from the previous safe rates (zero at the start); ``bad`` rows untouched."""
+        if self.joint_acceleration is None:
+            return qdot, np.zeros(qdot.shape[0], bool)
+        a = self.joint_acceleration.qddot_max
+        if a.shape[0] != qdot.shape[-1]:
+            raise InvalidParameterError(f"qddot_max has {a.shape[0]} joints, the command {qdot.shape[-1]}")
+        prev = self._last_qdot
+        if prev is None or prev.shape != qdot.shape:
+            prev = np.zeros_like(qdot)
+        out, acc = limit_change_joints(prev, qdot, a * dt)
+        acc &= ~bad
+        return np.where(acc[:, None], out, qdot), acc
+
+    def _joint_acceleration_only(self, jc: JointCommand, dt: float) -> JointCommand:
+        """Joint acceleration limit without position / speed bounds (``joints`` not given)."""
+        qdot_in = np.asarray(jc.velocity, float)
+        qdot = qdot_in.reshape(-1, qdot_in.shape[-1]) if qdot_in.ndim else qdot_in.reshape(1, 1)
+        bad = ~np.all(np.isfinite(qdot), axis=-1)
+        qdot = np.where(bad[:, None], 0.0, qdot)
+        qdot, acc = self._limit_joint_change(qdot, bad, dt)
+        self._last_qdot = qdot.copy()
+        status = np.full(qdot.shape[0], _OK)
+        status[acc] = _ACC
+        status[bad] = _NON_FINITE
+        self.last_joint_status = Status.NON_FINITE if bad.any() else (Status.ACCELERATION_LIMIT if acc.any()
+                                                                      else Status.OK)
+        return replace(jc, velocity=qdot.reshape(qdot_in.shape), info={**jc.info, "joint_status": status})

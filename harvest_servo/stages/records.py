@@ -48,6 +48,17 @@ class Status(ByName, IntEnum):
     NON_FINITE = 6  # a non-finite command or state was caught: zero command
     JOINT_LIMIT = 7  # a joint position or velocity bound scaled or stopped the motion
     UNREACHABLE = 8  # a setpoint outside the workspace: the previous setpoint is held
+    # the completed safety stage (harvest_servo.safety: acceleration, singularity, collision, feature_loss);
+    # MoveIt Servo's StatusCode has the singularity / collision / joint-bound counterparts
+    ACCELERATION_LIMIT = 9  # an acceleration limit bounded the change of the command (per tick, direction kept)
+    DECELERATE_SINGULARITY = 10  # approaching a singularity: scaled down with the Jacobian's condition number
+    HALT_SINGULARITY = 11  # at the hard-stop condition number and approaching it: zero command
+    LEAVING_SINGULARITY = 12  # moving away from a singularity, scaled by the (gentler) leaving rule
+    DECELERATE_COLLISION = 13  # an obstacle within the decelerate distance and approached: scaled down
+    HALT_COLLISION = 14  # an obstacle within the halt distance and approached: zero command
+    FEATURE_HOLD = 15  # the tracked feature was lost: zero command while waiting for it (hold_s)
+    FEATURE_SEARCH = 16  # the feature stayed lost: backing off along the camera's -z to find it again
+    ABORTED = 17  # the feature stayed lost past abort_s / abort_frames: zero command until reset
 
 
 class EstimateStatus(ByName, IntEnum):

@@ -121,6 +121,67 @@ class PendulumSway:
         return 2.0 * self._chunked_max(samples, excursion)
 
 
+@dataclass(frozen=True, eq=False)
+class GustSway:
+    """A fruit motion plus the swing a gust gives it (issue 10's gust; an addition to the seed's sway (53)-(54)).
+
+    At ``time_s`` the fruit receives the velocity step ``impulse_m_s`` (m/s, base frame, shape (3,) or (B, 3)); it
+    then swings as a damped pendulum of natural frequency ``omega`` (rad/s) and damping ratio ``zeta``:
+    ``g(tau) = impulse exp(-zeta omega tau) sin(omega_d tau) / omega_d``, ``omega_d = omega sqrt(1 - zeta^2)``,
+    ``tau = t - time_s`` (``g = 0`` before the gust), added to ``base``'s offset; the velocity adds ``dg/dtau``.
+    The largest extra excursion is below ``|impulse| / omega``."""
+
+    base: PendulumSway
+    time_s: float
+    impulse_m_s: np.ndarray
+    omega: float = 5.0
+    zeta: float = 0.1
+
+    def __post_init__(self) -> None:
+        require_range("time_s", self.time_s, 0.0, 1e6)
+        require_range("omega", self.omega, 0.0, 1e3, lo_open=True)
+        require_range("zeta", self.zeta, 0.0, 1.0, hi_open=True)
+        J = np.asarray(self.impulse_m_s, float)
+        if J.shape[-1:] != (3,) or not np.all(np.isfinite(J)):
+            raise InvalidParameterError(f"impulse_m_s = {J.tolist()} must be finite with shape (3,) or (B, 3) m/s")
+        object.__setattr__(self, "_J", J)
+        object.__setattr__(self, "_wd", self.omega * np.sqrt(1.0 - self.zeta**2))
+
+    def _tau(self, t: np.ndarray | float) -> np.ndarray:
+        return np.maximum(np.asarray(t, float) - self.time_s, 0.0)[..., None]
+
+    def gust_offset(self, t: np.ndarray | float) -> np.ndarray:
+        """``g(t - time_s)`` (m), shape ``(..., 3)``."""
+        tau = self._tau(t)
+        wd = self._wd  # type: ignore[attr-defined]
+        return self._J * (np.exp(-self.zeta * self.omega * tau) * np.sin(wd * tau) / wd)  # type: ignore[attr-defined]
+
+    def gust_velocity(self, t: np.ndarray | float) -> np.ndarray:
+        """``dg/dt`` (m/s), shape ``(..., 3)``; zero before the gust, ``impulse_m_s`` just after it."""
+        tau = self._tau(t)
+        after = (np.asarray(t, float) >= self.time_s)[..., None]
+        wd = self._wd  # type: ignore[attr-defined]
+        zw = self.zeta * self.omega
+        g = np.exp(-zw * tau) * (np.cos(wd * tau) - zw / wd * np.sin(wd * tau))
+        return np.where(after, self._J * g, 0.0)  # type: ignore[attr-defined]
+
+    def offset(self, t: np.ndarray | float) -> np.ndarray:
+        """Displacement from the printed fruit position (m): the sway's plus the gust's."""
+        return self.base.offset(t) + self.gust_offset(t)
+
+    def velocity(self, t: np.ndarray | float) -> np.ndarray:
+        """Fruit velocity (m/s): the sway's (53) plus the gust's."""
+        return self.base.velocity(t) + self.gust_velocity(t)
+
+    def max_speed(self, samples: int = 4096) -> np.ndarray:
+        """An upper bound of the fruit speed (m/s): the sway's largest plus ``|impulse|`` (the gust's largest)."""
+        return self.base.max_speed(samples) + np.linalg.norm(self._J, axis=-1)  # type: ignore[attr-defined]
+
+    def sweep(self, samples: int = 2048) -> np.ndarray:
+        """An upper bound of ``d_c`` (m): the sway's plus twice the gust's largest excursion bound."""
+        return self.base.sweep(samples) + 2.0 * np.linalg.norm(self._J, axis=-1) / self.omega  # type: ignore[attr-defined]
+
+
 def sway_for_sweep(d_c: float, amplitude: float = np.deg2rad(10.0)) -> float:
     """Stem length ``r`` (m) giving a sweep ``d_c`` (m) at the given amplitude: ``r = d_c / (2 sin A)``."""
     return d_c / (2.0 * np.sin(amplitude))

@@ -13,8 +13,13 @@ What is simulated here, and how it differs from the seed (Wang, Chu, Huang, Lian
 * joint commands (the robot stage's nominal IK) go through the true arm's actuator model first (servo dead band,
   backlash, lift steps: the realised joint outputs and the swallowed commands of cause D), then the joint zero
   offsets are added and the result is the position servos' target. As the seed's MCU sends incremental moves, the
-  servo targets are ramped linearly in joint space at the time model's joint and lift speeds
-  (:class:`~harvest_servo.analysis.harvest_time.SimulatedTimeModel`; ``ramp=False``: a step), then the world steps
+  servo targets are ramped at the time model's joint and lift speeds
+  (:class:`~harvest_servo.analysis.harvest_time.SimulatedTimeModel`; ``ramp=False``: a step) along a path
+  (:class:`MovePath`): by default a Cartesian dog-leg of the gripper (:func:`dogleg_path`: a move with lateral
+  travel first backs out along -y_B to the lower y of its two ends, travels there in a straight line kept inside
+  the SCARA's reachable annulus, and advances along +y_B at the end), because a straight ramp in joint space swings
+  the gripper up to ~10 cm deep into the plant row when it travels along x (the elbow sweep) and jammed the arm in
+  the static stems and trusses; ``MovePath.JOINT`` keeps the joint-space ramp; then the world steps
   the physics until the arm has settled (every joint speed below ``settle_*`` for ``settle_steps`` steps) or
   ``settle_timeout_s`` passed. The move's physics duration is logged (:class:`MjArmMove`) next to what the time
   model of (11) charges for the same joint travel;
@@ -56,6 +61,7 @@ import time as _time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from enum import Enum
 
 import mujoco
 import numpy as np
@@ -63,10 +69,10 @@ import numpy as np
 from harvest_servo.analysis.harvest_time import SimulatedTimeModel
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.control.scara_setpoint import ArmFeedback, GraspContact, GripperParameters, MoveReport
-from harvest_servo.errors import InvalidParameterError, require_positive, require_range
+from harvest_servo.errors import InvalidParameterError, UnreachableTargetError, require_positive, require_range
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.perception.tomato_detector import OCCLUDERS, FruitView, OccluderKind, TomatoFrame, unit_disc
-from harvest_servo.robots.scara import GripperPose
+from harvest_servo.robots.scara import GripperPose, ScaraGeometry, forward_kinematics, inverse_kinematics
 from harvest_servo.stages.records import FruitClass, JointCommand
 from harvest_servo.worlds.mj.arm import ROBOT_GROUP, ArmBinding, ArmInfo, add_scara
 from harvest_servo.worlds.mj.camera_model import add_camera, optical_pose, set_clip_planes
@@ -137,10 +143,91 @@ class ExtraLeaf:
         require_range("radius", self.radius, 0.005, 0.3)
 
 
+class MovePath(Enum):
+    """How a move's servo targets are ramped: a straight line in joint space, or the gripper's Cartesian path of
+    :func:`dogleg_path` (joint space where that path is not feasible)."""
+
+    JOINT = "joint"
+    CARTESIAN = "cartesian"
+
+
+def _annulus(geom: ScaraGeometry, margin_m: float = 0.005) -> tuple[float, float]:
+    """Wrist radii (m) the SCARA reaches with ``margin_m`` to spare: outside the folded elbow (its joint limit or
+    the singularity margin) and inside the stretched one (the singularity margin)."""
+    l1, l2, _ = geom.link_lengths_m
+    m = geom.singular_margin_rad + math.radians(1.0)
+    q2_max = min(max(abs(geom.joint_limits_rad[1][0]), abs(geom.joint_limits_rad[1][1])), math.pi - m)
+    r_out = math.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(m)) - margin_m
+    r_in = math.sqrt(max(0.0, l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(q2_max))) + margin_m
+    return r_in, r_out
+
+
+def dogleg_path(geom: ScaraGeometry, q_start: np.ndarray, q_end: np.ndarray, *, lateral_travel_m: float = 0.02,
+                travel_z_m: float | None = None, n: int = 200) -> np.ndarray | None:
+    """Servo targets ``(n, 4)`` (lift m, joints rad; the last row is ``q_end``) that move the gripper of the arm
+    ``geom`` (the TRUE geometry: ``forward_kinematics(geom, q)`` is the simulated gripper) from ``q_start`` to
+    ``q_end`` along a Cartesian path, or None where that path is not feasible (the caller ramps in joint space).
+
+    The path: when the gripper travels more than ``lateral_travel_m`` in x and z, three legs, (1) along -y_B from
+    the start to the lower y of the two ends (backing out of the plants), (2) a straight line at that y to above /
+    beside the end, (3) along +y_B into the end; otherwise the straight line. The heading ``q1 + q2 + q3`` is
+    interpolated linearly, points are spaced evenly along the path, every point's wrist is kept inside the
+    reachable annulus (:func:`_annulus`, pushed radially outward where the line passes too close to the base) and
+    its joints are the closed-form IK on the start's elbow branch. Not feasible: the ends on different elbow
+    branches, an IK failure (joint limits, lift range) or a jump of more than 0.2 rad between two samples."""
+    q0, q1 = np.asarray(q_start, float), np.asarray(q_end, float)
+    elbow = 1 if q0[2] >= 0 else -1
+    if (1 if q1[2] >= 0 else -1) != elbow:
+        return None
+    p0 = forward_kinematics(geom, q0).position
+    p1 = forward_kinematics(geom, q1).position
+    h0, h1 = float(q0[1:].sum()), float(q1[1:].sum())
+    if math.hypot(p1[0] - p0[0], p1[2] - p0[2]) > lateral_travel_m:
+        y = min(p0[1], p1[1])
+        z = min(p0[2], p1[2]) if travel_z_m is None else min(p0[2], p1[2], travel_z_m)
+        xm = 0.5 * (p0[0] + p1[0])
+        via = np.array([p0, [p0[0], y, p0[2]], [xm, y, z], [p1[0], y, p1[2]], p1])
+    else:
+        via = np.array([p0, p1])
+    seg = np.linalg.norm(np.diff(via, axis=0), axis=1)
+    s_via = np.concatenate([[0.0], np.cumsum(seg)])
+    if s_via[-1] < 1e-9:
+        return None
+    lam = np.arange(1, n + 1) / n
+    s = lam * s_via[-1]
+    pts = np.stack([np.interp(s, s_via, via[:, j]) for j in range(3)], axis=-1)
+    r_in, r_out = _annulus(geom)
+    l3 = geom.link_lengths_m[2]
+
+    def ik(p: np.ndarray, heading: float) -> np.ndarray:
+        off = l3 * np.array([math.cos(heading), math.sin(heading)])
+        w = p[:2] - off
+        r = float(np.hypot(*w))
+        if r > 1e-9 and not r_in <= r <= r_out:
+            w = w * (min(max(r, r_in), r_out) / r)
+        g = replace(geom, heading_rad=heading, elbow=elbow)
+        return inverse_kinematics(g, np.array([w[0] + off[0], w[1] + off[1], p[2]]), elbow)
+
+    try:
+        c0 = q0 - ik(p0, h0)
+        c1 = q1 - ik(p1, h1)
+        if max(float(np.max(np.abs(c0))), float(np.max(np.abs(c1)))) > 0.05:
+            return None
+        Q = np.array([ik(p, h0 + a * (h1 - h0)) + (1 - a) * c0 + a * c1 for p, a in zip(pts, lam, strict=True)])
+    except UnreachableTargetError:
+        return None
+    if float(np.max(np.abs(np.diff(np.vstack([q0, Q]), axis=0)))) > 0.2:
+        return None
+    Q[-1] = q1
+    return Q
+
+
 @dataclass(frozen=True)
 class MjGreenhouseSetup:
     """The physical set-up. greenhouse: the plants; rig: the cameras (intrinsics; the true ETH pose comes with the
-    world); physics_dt (s); ramp: ramp the servo targets at the time model's speeds (else a step); settle_speed_rad_s
+    world); physics_dt (s); ramp: ramp the servo targets at the time model's speeds (else a step); path: the ramp's
+    path (:class:`MovePath`); lateral_travel_m: a move whose gripper travels more than this in x and z takes the
+    dog-leg (:func:`dogleg_path`), a shorter one the straight Cartesian line; settle_speed_rad_s
     / settle_speed_m_s / settle_steps / settle_timeout_s: the settle test after a move; jaw_timeout_s: the longest
     jaw close; wrist_clearance_m: how far behind the gripper reference point the last link's collision capsules
     end (:func:`clear_grasp_region`; None keeps them); extra_leaves: hand-placed static leaf discs; clip planes
@@ -151,6 +238,9 @@ class MjGreenhouseSetup:
     rig: CameraRig = field(default_factory=CameraRig)
     physics_dt: float = 0.002
     ramp: bool = True
+    path: MovePath = MovePath.CARTESIAN
+    lateral_travel_m: float = 0.02
+    travel_z_m: float | None = 0.38
     settle_speed_rad_s: float = 0.01
     settle_speed_m_s: float = 0.002
     settle_steps: int = 10
@@ -164,6 +254,10 @@ class MjGreenhouseSetup:
 
     def __post_init__(self) -> None:
         require_range("physics_dt", self.physics_dt, 1e-5, 0.01)
+        if not isinstance(self.path, MovePath):
+            raise InvalidParameterError(f"path = {self.path!r} is not a MovePath; choose one of "
+                                        f"{[m.value for m in MovePath]}")
+        require_range("lateral_travel_m", self.lateral_travel_m, 0.0, 10.0)
         require_positive("settle_speed_rad_s", self.settle_speed_rad_s)
         require_positive("settle_speed_m_s", self.settle_speed_m_s)
         require_range("settle_steps", self.settle_steps, 1, 10_000)
@@ -646,9 +740,24 @@ class MjGreenhouseWorld:
         t_start = float(d.time)
         leaves: set[int] = set()
         counts: Counter[str] = Counter()
-        n_ramp = max(1, math.ceil(self.time_model.move_time_s(target - start) / dt)) if s.ramp else 0
-        for i in range(1, n_ramp + 1):
-            d.ctrl[ids] = start + (i / n_ramp) * (target - start)
+        path = None
+        if s.ramp and s.path is MovePath.CARTESIAN and float(np.max(np.abs(target - start))) > 1e-9:
+            path = dogleg_path(self.true_arm.geometry, start, target, lateral_travel_m=s.lateral_travel_m,
+                               travel_z_m=s.travel_z_m)
+        if path is not None:
+            steps = np.diff(np.vstack([start, path]), axis=0)
+            travel = sum(self.time_model.move_time_s(dq) for dq in steps)
+            n_ramp = max(1, math.ceil(travel / dt))
+            lam = np.linspace(0.0, 1.0, path.shape[0] + 1)
+            full = np.vstack([start, path])
+            at = np.arange(1, n_ramp + 1) / n_ramp
+            ramp = np.stack([np.interp(at, lam, full[:, j]) for j in range(full.shape[1])], axis=-1)
+        else:
+            n_ramp = max(1, math.ceil(self.time_model.move_time_s(target - start) / dt)) if s.ramp else 0
+            at = np.arange(1, n_ramp + 1) / max(n_ramp, 1)
+            ramp = start + at[:, None] * (target - start)
+        for i in range(n_ramp):
+            d.ctrl[ids] = ramp[i]
             self._physics_step(leaves, counts)
         d.ctrl[ids] = target
         rev = np.asarray(self.arm.chain.is_revolute, bool)
@@ -742,5 +851,6 @@ def physics_durations(log: Sequence[LogEntry]) -> list[float]:
 
 
 __all__ = ["ETH_MJ_CAMERA", "OCCLUDER_OF_KIND", "PLANT_KINDS", "ExtraLeaf", "GreenhouseCamera", "MjArmMove",
-           "MjGreenhouseSetup", "MjGreenhouseTruth", "MjGreenhouseWorld", "MjJawsClosed", "build_greenhouse_model",
-           "clear_grasp_region", "move_entries", "physics_durations", "scaled_camera", "scaled_rig"]
+           "MjGreenhouseSetup", "MjGreenhouseTruth", "MjGreenhouseWorld", "MjJawsClosed", "MovePath",
+           "build_greenhouse_model", "clear_grasp_region", "dogleg_path", "move_entries", "physics_durations",
+           "scaled_camera", "scaled_rig"]

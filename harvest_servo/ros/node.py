@@ -1,0 +1,248 @@
+"""The rospy node ``harvest-servo ros run CONFIG``: the ROS-free :class:`~harvest_servo.node.citrus_core.CitrusNodeCore`
+(Mehta 2016, robust rotation (12) then translation (20) + (23); camera twist in the CIH frame) on ROS 1 topics.
+
+Subscribes (``sensor_msgs``): ``/camera_hand/image_raw``, ``/camera_hand/camera_info``, ``/camera_fixed/image_raw``,
+``/camera_fixed/camera_info`` (colour: rgb8 / bgr8 / mono8), ``/joint_states`` (optional, recorded in the status).
+tf2: ``base -> camera_hand`` (the hand camera's pose, latest) and ``base -> camera_fixed`` (the fixed camera; the
+config's extrinsics until tf has it).
+Publishes: ``/harvest_servo/cmd_twist`` (``geometry_msgs/TwistStamped``, frame ``camera_hand``, one per hand image
+while fresh, the smooth halt after a stream stops, then nothing), ``/harvest_servo/markers``
+(``visualization_msgs/MarkerArray``: the target estimate, the detections' viewing rays), ``/diagnostics``
+(``diagnostic_msgs/DiagnosticArray``: node status, command status, phase, latency median / p99 / last (ms),
+counts), and the whole configuration as the private parameter ``~config`` (a dict of the YAML).
+Exit: 0 on SIGINT (rospy's handler) and 1 with one line when roscore goes away (checked every second).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Any
+
+import numpy as np
+
+from harvest_servo.config.load import to_dict
+from harvest_servo.config.schema import RunConfig
+from harvest_servo.errors import ConfigurationError
+from harvest_servo.geometry.se3 import SE3
+from harvest_servo.node.citrus_core import FIXED, HAND, CitrusNodeCore
+from harvest_servo.node.records import CameraInfoRecord, CameraPose, ImageRecord, NodeOutput, NodeStatus
+from harvest_servo.ros.convert import (
+    camera_info_to_model,
+    image_to_rgb,
+    require_ros,
+    stamp_of,
+    transform_to_pose,
+    twist_to_msg,
+)
+
+BASE_FRAME = "base"
+TWIST_TOPIC = "/harvest_servo/cmd_twist"
+MARKER_TOPIC = "/harvest_servo/markers"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+STATUS_NAME = "harvest_servo: citrus node"
+
+
+def image_topic(camera: str) -> str:
+    return f"/camera_{camera}/image_raw"
+
+
+def info_topic(camera: str) -> str:
+    return f"/camera_{camera}/camera_info"
+
+
+def master_online() -> bool:
+    import rosgraph
+
+    try:
+        return bool(rosgraph.Master("/harvest_servo_check").is_online())
+    except Exception:
+        return False
+
+
+class RosCitrusNode:
+    """The node; :meth:`spin` runs it until SIGINT or roscore goes away (returns the exit code)."""
+
+    def __init__(self, cfg: RunConfig, *, name: str = "harvest_servo_node") -> None:
+        require_ros()
+        import rospy
+        import tf2_ros
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import TwistStamped
+        from sensor_msgs.msg import CameraInfo, Image, JointState
+        from visualization_msgs.msg import MarkerArray
+
+        self.rospy = rospy
+        rospy.init_node(name, anonymous=False)
+        rospy.set_param("~config", to_dict(cfg))
+        self.core = CitrusNodeCore(cfg, clock=lambda: rospy.Time.now().to_sec())
+        self.lock = threading.Lock()
+        self.tf_buffer = tf2_ros.Buffer()
+        self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
+        self.pub_twist = rospy.Publisher(TWIST_TOPIC, TwistStamped, queue_size=10)
+        self.pub_markers = rospy.Publisher(MARKER_TOPIC, MarkerArray, queue_size=2)
+        self.pub_diag = rospy.Publisher(DIAGNOSTICS_TOPIC, DiagnosticArray, queue_size=10)
+        self.joints: Any = None
+        self.last: NodeOutput | None = None
+        self.exit_code = 0
+        self._fixed_from_tf = False
+        self.subs = [rospy.Subscriber(info_topic(c), CameraInfo, self._on_info, c, queue_size=1) for c in (HAND, FIXED)]
+        self.subs += [rospy.Subscriber(image_topic(c), Image, self._on_image, c, queue_size=1, buff_size=2**24)
+                      for c in (HAND, FIXED)]
+        self.subs.append(rospy.Subscriber("/joint_states", JointState, self._on_joints, queue_size=1))
+        period = self.core.period_s
+        self.timers = [rospy.Timer(rospy.Duration(period / 2), self._on_tick),
+                       rospy.Timer(rospy.Duration(0.5), self._on_diag_timer),
+                       rospy.Timer(rospy.Duration(1.0), self._on_master_check)]
+        self._master_misses = 0
+
+    # --- callbacks -------------------------------------------------------------------------------------------------
+    def _on_info(self, msg: Any, camera: str) -> None:
+        try:
+            model = camera_info_to_model(msg)
+        except Exception as exc:
+            self.rospy.logwarn_throttle(5.0, f"{info_topic(camera)}: {exc}")
+            return
+        with self.lock:
+            self.core.set_camera_info(CameraInfoRecord(camera, model, msg.header.frame_id))
+
+    def _on_joints(self, msg: Any) -> None:
+        self.joints = msg
+
+    def _lookup(self, child: str) -> SE3 | None:
+        try:
+            tf = self.tf_buffer.lookup_transform(BASE_FRAME, child, self.rospy.Time(0))
+        except Exception:
+            return None
+        return transform_to_pose(tf)
+
+    def _on_image(self, msg: Any, camera: str) -> None:
+        try:
+            rgb = image_to_rgb(msg)
+        except Exception as exc:
+            self.rospy.logwarn_throttle(5.0, f"{image_topic(camera)}: {exc}")
+            return
+        stamp = stamp_of(msg)
+        with self.lock:
+            if camera == FIXED and not self._fixed_from_tf:
+                P = self._lookup(self.core.frame_ids[FIXED])
+                if P is not None:
+                    self.core.set_fixed_pose(P)
+                    self._fixed_from_tf = True
+            pose = self._lookup(self.core.frame_ids[HAND]) if camera == HAND else None
+            out = self.core.on_image(ImageRecord(camera, stamp, rgb, None, msg.header.frame_id),
+                                     None if pose is None else CameraPose(stamp, pose))
+            if out is not None:
+                self._publish(out)
+
+    def _on_tick(self, _event: Any) -> None:
+        with self.lock:
+            out = self.core.tick(None)
+            if out.publish or out.node_status != (self.last.node_status if self.last else None):
+                self._publish(out)
+
+    def _on_diag_timer(self, _event: Any) -> None:
+        with self.lock:
+            if self.last is not None:
+                self._publish_diagnostics(self.last)
+
+    def _on_master_check(self, _event: Any) -> None:
+        if master_online():
+            self._master_misses = 0
+            return
+        self._master_misses += 1
+        if self._master_misses >= 2:
+            self.exit_code = 1
+            self.rospy.signal_shutdown("roscore went away")
+
+    # --- publishing ------------------------------------------------------------------------------------------------
+    def _publish(self, out: NodeOutput) -> None:
+        changed = self.last is None or out.node_status != self.last.node_status
+        self.last = out
+        if out.publish:
+            self.pub_twist.publish(twist_to_msg(out.v, out.w, out.frame_id, out.stamp_s))
+            if out.node_status is NodeStatus.RUNNING:
+                self._publish_markers(out)
+        if changed or out.publish:
+            self._publish_diagnostics(out)
+
+    def _publish_markers(self, out: NodeOutput) -> None:
+        from geometry_msgs.msg import Point
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        arr = MarkerArray()
+        stamp = self.rospy.Time.from_sec(out.stamp_s)
+        m = Marker()
+        m.header.stamp, m.header.frame_id = stamp, out.frame_id
+        m.ns, m.id, m.type = "target", 0, Marker.SPHERE
+        if np.all(np.isfinite(out.target_m)):
+            m.action = Marker.ADD
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in out.target_m)
+        else:
+            m.action = Marker.DELETE
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 0.076
+        m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 0.55, 0.0, 0.8
+        arr.markers.append(m)
+        cam = self.core.models[HAND]
+        r = Marker()
+        r.header.stamp, r.header.frame_id = stamp, out.frame_id
+        r.ns, r.id, r.type, r.action = "detections", 1, Marker.LINE_LIST, Marker.ADD
+        r.pose.orientation.w = 1.0
+        r.scale.x = 0.005
+        r.color.g, r.color.a = 1.0, 1.0
+        for d in out.detections.get(HAND, ()):
+            u, v = (float(c) for c in np.asarray(d.centroid_px, float).reshape(-1, 2)[0])
+            if not (math.isfinite(u) and math.isfinite(v)):
+                continue
+            x, y, z = cam.backproject_point(u, v, 1.0)
+            r.points.append(Point(0.0, 0.0, 0.0))
+            r.points.append(Point(x, y, z))
+        arr.markers.append(r)
+        self.pub_markers.publish(arr)
+
+    def _publish_diagnostics(self, out: NodeOutput) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        st = DiagnosticStatus()
+        st.name, st.hardware_id = STATUS_NAME, self.rospy.get_name()
+        st.level = {NodeStatus.RUNNING: DiagnosticStatus.OK, NodeStatus.WAITING: DiagnosticStatus.WARN,
+                    NodeStatus.HALTED: DiagnosticStatus.WARN}.get(out.node_status, DiagnosticStatus.ERROR)
+        st.message = f"{out.node_status} ({out.status})"
+        lat = self.core.latency_stats()
+
+        def ms(x: object) -> str:
+            return "nan" if x is None or not math.isfinite(float(x)) else f"{1e3 * float(x):.3f}"  # type: ignore
+
+        values = {"node_status": str(out.node_status), "status": str(out.status),
+                  "phase": "" if out.phase is None else str(out.phase),
+                  "latency_last_ms": ms(out.latency_s), "latency_median_ms": ms(lat["latency_median_s"]),
+                  "latency_p99_ms": ms(lat["latency_p99_s"]), "latency_count": str(lat["latency_count"]),
+                  "joint_states": "0" if self.joints is None else str(len(self.joints.name))}
+        values.update({k: str(v) for k, v in self.core.counts.items()})
+        st.values = [KeyValue(k, v) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.rospy.Time.from_sec(out.stamp_s)
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def spin(self) -> int:
+        self.rospy.spin()
+        for t in self.timers:
+            t.shutdown()
+        return self.exit_code
+
+
+def run_node(cfg: RunConfig) -> int:
+    """``harvest-servo ros run``: build and spin the node; raises :class:`ConfigurationError` without roscore."""
+    require_ros()
+    if not master_online():
+        import os
+
+        raise ConfigurationError(f"no roscore at ROS_MASTER_URI = {os.environ.get('ROS_MASTER_URI', '(unset)')}; "
+                                 "start one with: roscore")
+    return RosCitrusNode(cfg).spin()
+
+
+__all__ = ["BASE_FRAME", "DIAGNOSTICS_TOPIC", "MARKER_TOPIC", "TWIST_TOPIC", "RosCitrusNode", "image_topic",
+           "info_topic", "master_online", "run_node"]
