@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench reproduce docs clean
+.PHONY: demo test lint bench reproduce docs clean ros-setup ros-test
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -21,6 +21,14 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check harvest_servo tests bench
+
+# ROS 1 from Debian's packages (scripts/ensure_ros.sh: installs what is missing, makes it visible to the venv), then
+# a roscore on loopback, the sim and the node: the loop closes, the halt, the latency (docs/ros.md).
+ros-setup: $(STAMP)
+	sh scripts/ensure_ros.sh $(VENV) --strict
+
+ros-test: ros-setup
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q tests/test_node_core.py tests/test_ros_convert.py tests/test_ros_loop.py
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run --out out/bench

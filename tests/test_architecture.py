@@ -10,7 +10,7 @@ LAYER = {"errors": 0, "geometry": 1, "cameras": 1, "analysis": 1, "stages": 1,
          "worlds": 3, "runner": 3, "faults": 3,
          "experiments": 4, "mission": 4, "benchmark": 4, "scenarios": 4,
          "config": 5, "logs": 5, "report": 5,
-         "runs": 6, "sweeps": 7, "cli": 8, "cli_servo": 8, "ros": 8}
+         "runs": 6, "sweeps": 7, "node": 7, "cli": 8, "cli_servo": 8, "ros": 8}
 ROOT = pathlib.Path(harvest_servo.__file__).parent
 
 

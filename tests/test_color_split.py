@@ -147,3 +147,47 @@ def test_bad_split_options_raise_naming_them(kw, name):
 
     with pytest.raises(InvalidParameterError, match=name):
         detect_color(_image(), CITRUS_RIPE, **kw)
+
+
+def _gl() -> bool:
+    try:
+        from harvest_servo.worlds.mj.render import gl_backend
+
+        return gl_backend() is not None
+    except Exception:
+        return False
+
+
+@pytest.mark.skipif(not _gl(), reason="no OpenGL backend (EGL or OSMesa) can be created here")
+def test_the_citrus_missions_survey_view_finds_each_visible_fruit_once():
+    # the seed-1 grove seen by the mission's fixed camera: the tan ground renders in the bark colour (an occluder
+    # class that is the background here), three oranges touch in a cluster and one hangs behind the gripper's dark
+    # fingers (a colour of no class); each is found once, the cluster split into its fruit
+    from harvest_servo.config.load import load_config
+    from harvest_servo.robots.panda import panda
+    from harvest_servo.runs.mission_citrus import BARK, CitrusSkills, MissionCitrusWorld
+    from harvest_servo.runs.simulate_citrus import START_CAMERA
+    from harvest_servo.worlds.arm_world import place_arm_for_camera
+    from harvest_servo.worlds.mj.arm import PANDA_CAM_IN_FLANGE
+    from harvest_servo.worlds.mj.citrus_world import MjCitrusSetup
+    from harvest_servo.worlds.mj.grove import GroveParams
+
+    setup = MjCitrusSetup(grove=GroveParams(n_fruit=6, seed=1), physics_dt=1.0 / 600.0)
+    world = MissionCitrusWorld(setup, 0, place_arm_for_camera(panda(), PANDA_CAM_IN_FLANGE, START_CAMERA))
+    world.reset(np.random.default_rng([1, 1]))
+    skills = CitrusSkills(world, load_config("mehta2016-panda"), perception="color", seed=1)
+    rng = np.random.default_rng([1, 7])  # the survey's
+    try:
+        frame = skills.survey_cam.capture(world, world.time_s, rng)
+    finally:
+        skills.close()
+    dets = ColorDetector((CITRUS_RIPE,), (FOLIAGE, BARK)).detect(frame, rng)
+    uv = np.array([np.asarray(d.centroid_px, float).reshape(2) for d in dets if bool(d.valid[0])])
+    # the projected fruit centres (px); all six are visible, (135.5, 60.4) half behind leaves
+    truth = np.array([[107.8, 128.7], [215.3, 163.4], [174.1, 110.5], [135.5, 60.4], [164.1, 91.7], [182.5, 77.5]])
+    owner = np.argmin(np.linalg.norm(uv[:, None] - truth[None], axis=2), axis=1)
+    dist = np.linalg.norm(uv - truth[owner], axis=1)
+    for k in (0, 1, 2, 4, 5):  # each clearly visible fruit once, within 2 px
+        assert int((owner == k).sum()) == 1 and float(dist[owner == k][0]) <= 2.0
+    # the one half behind leaves: found (its short visible arc may still give a second circle, a known defect)
+    assert 1 <= int((owner == 3).sum()) <= 2 and float(dist[owner == 3].min()) <= 6.0

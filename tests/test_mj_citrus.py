@@ -80,7 +80,8 @@ def test_simulate_cli_refuses_a_controller_of_another_world(tmp_path, capsys):
     assert "--controller" in err and err.count("\n") == 1
     assert main(["simulate", "--config", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "x")]) == 2
     assert "--config" in capsys.readouterr().err
-    assert main(["simulate", "--world", "greenhouse", "--perception", "segmentation", "--out", str(tmp_path / "x")]) == 2
+    assert main(["simulate", "--world", "greenhouse", "--perception", "segmentation",
+                 "--out", str(tmp_path / "x")]) == 2
     assert "--perception" in capsys.readouterr().err
 
 

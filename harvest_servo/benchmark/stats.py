@@ -46,11 +46,14 @@ def wilson_interval(successes: int, n: int, level: float = 0.95) -> Interval:
     den = 1.0 + z * z / n
     mid = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return Interval(p, max(0.0, mid - half), min(1.0, mid + half), n, level)
+    lo = 0.0 if successes == 0 else max(0.0, mid - half)  # the exact ends (rounding leaves 1 - 1e-16)
+    hi = 1.0 if successes == n else min(1.0, mid + half)
+    return Interval(p, lo, hi, n, level)
 
 
-def mean_interval(values: Sequence[float | None], level: float = 0.95) -> Interval:
-    """The mean of the finite ``values`` and its Student-t interval (module docstring)."""
+def mean_interval(values: Sequence[float | None], level: float = 0.95, floor: float | None = None) -> Interval:
+    """The mean of the finite ``values`` and its Student-t interval (module docstring); ``floor`` clips the lower
+    end (0 for a time or an error norm, which cannot be negative)."""
     require_range("level", level, 0.0, 1.0, lo_open=True, hi_open=True)
     xs = [float(v) for v in values if v is not None and math.isfinite(float(v))]
     n = len(xs)
@@ -61,7 +64,8 @@ def mean_interval(values: Sequence[float | None], level: float = 0.95) -> Interv
         return Interval(m, m, m, 1, level)
     s = math.sqrt(math.fsum((x - m) ** 2 for x in xs) / (n - 1))
     half = float(_st.t.ppf(0.5 + level / 2.0, n - 1)) * s / math.sqrt(n)
-    return Interval(m, m - half, m + half, n, level)
+    lo = m - half if floor is None else max(floor, m - half)
+    return Interval(m, lo, m + half, n, level)
 
 
 __all__ = ["Interval", "mean_interval", "wilson_interval"]

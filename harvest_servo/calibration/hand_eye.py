@@ -75,7 +75,8 @@ class HandEyeMethod(Enum):
             HandEyeMethod.TSAI: cv2.CALIB_HAND_EYE_TSAI, HandEyeMethod.PARK: cv2.CALIB_HAND_EYE_PARK,
             HandEyeMethod.HORAUD: cv2.CALIB_HAND_EYE_HORAUD, HandEyeMethod.ANDREFF: cv2.CALIB_HAND_EYE_ANDREFF,
             HandEyeMethod.DANIILIDIS: cv2.CALIB_HAND_EYE_DANIILIDIS,
-            HandEyeMethod.SHAH: cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, HandEyeMethod.LI: cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI,
+            HandEyeMethod.SHAH: cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH,
+            HandEyeMethod.LI: cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI,
         }[self])
 
 
@@ -170,7 +171,8 @@ def solve_hand_eye(flange_in_base: Sequence[SE3 | None], target_in_camera: Seque
     """Solve ``A X = X B`` (see the module docstring); pairs where either pose is ``None`` are skipped. Raises
     :class:`CalibrationDataError` with fewer than 3 usable pairs."""
     if not isinstance(mode, HandEyeMode):
-        raise InvalidParameterError(f"mode = {mode!r} must be a HandEyeMode ({', '.join(m.value for m in HandEyeMode)})")
+        raise InvalidParameterError(f"mode = {mode!r} must be a HandEyeMode "
+                                    f"({', '.join(m.value for m in HandEyeMode)})")
     if not isinstance(method, HandEyeMethod):
         raise InvalidParameterError(f"method = {method!r} must be a HandEyeMethod "
                                     f"({', '.join(m.value for m in HandEyeMethod)})")
@@ -179,7 +181,7 @@ def solve_hand_eye(flange_in_base: Sequence[SE3 | None], target_in_camera: Seque
     if method.robot_world:
         # OpenCV's "world" is the target: world2cam = C_i, base2gripper = G_i^-1; it returns gripper2cam = X^-1
         Gi = [g.inverse() for g in G]
-        R_b2w, t_b2w, R_g2c, t_g2c = cv2.calibrateRobotWorldHandEye(
+        _, _, R_g2c, t_g2c = cv2.calibrateRobotWorldHandEye(
             [c.R for c in C], [c.t.reshape(3, 1) for c in C], [g.R for g in Gi], [g.t.reshape(3, 1) for g in Gi],
             method=method.opencv_flag)
         X = SE3(np.asarray(R_g2c, float), np.asarray(t_g2c, float).reshape(3)).inverse()

@@ -5,9 +5,10 @@ The model is the project's one camera model, :class:`~harvest_servo.cameras.pinh
 distortion ``(k1, k2, p1, p2, k3)``. Pixel convention: OpenCV's, pixel centres at integer coordinates (the
 renderer's and :class:`PinholeCamera`'s too), ``u`` right, ``v`` down.
 
-* :func:`detect_chessboard`: ``cv2.findChessboardCornersSB`` (the sector-based detector: sub-pixel corners without
-  ``cornerSubPix``), else the classic ``cv2.findChessboardCorners`` + ``cv2.cornerSubPix``; the corners are put
-  into the board's canonical order (:mod:`harvest_servo.calibration.board`, *Orientation*).
+* :func:`detect_chessboard`: ``cv2.findChessboardCornersSB`` with ``CALIB_CB_ACCURACY`` (the sector-based
+  detector: sub-pixel corners without ``cornerSubPix``), else the classic ``cv2.findChessboardCorners`` +
+  ``cv2.cornerSubPix``; the corners are put into the board's canonical order
+  (:mod:`harvest_servo.calibration.board`, *Orientation*).
 * :func:`calibrate_intrinsics`: ``cv2.calibrateCameraExtended`` on the images where the board was found; returns
   the camera, the overall RMS reprojection error (px, over all corners), the per-image RMS (px), OpenCV's standard
   deviations of ``fx, fy, cx, cy`` (px) and each board pose ``camera_T_board`` (``x_camera = R x_board + t``, m).
@@ -50,7 +51,7 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 
 def _patch_mean(gray: np.ndarray, p: np.ndarray, r: int) -> float | None:
-    u, v = int(round(float(p[0]))), int(round(float(p[1])))
+    u, v = round(float(p[0])), round(float(p[1]))
     h, w = gray.shape
     if not (r <= u < w - r and r <= v < h - r):
         return None
@@ -78,11 +79,11 @@ def detect_chessboard(image: np.ndarray, board: Chessboard) -> np.ndarray | None
     """``(rows * cols, 2)`` float64 sub-pixel corners (px) in the canonical order, or ``None`` when the whole
     board is not found."""
     gray = to_gray(image)
-    ok, corners = cv2.findChessboardCornersSB(gray, board.pattern_size,
-                                              flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+    ok, corners = cv2.findChessboardCornersSB(gray, board.pattern_size, flags=cv2.CALIB_CB_ACCURACY)
     if not ok or corners is None:
         ok, corners = cv2.findChessboardCorners(
-            gray, board.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+            gray, board.pattern_size,
+            flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK)
         if not ok or corners is None:
             return None
         crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)

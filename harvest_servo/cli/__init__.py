@@ -9,6 +9,11 @@
 * ``log summary FILE`` (:mod:`.log`): channels, message counts and time span of a run's MCAP log;
 * ``simulate --world citrus|greenhouse`` (:mod:`.simulate`): a controller on MuJoCo physics with rendered cameras;
 * ``perception eval | detect`` (:mod:`.perception`): detectors against rendered ground truth; detection on files;
+* ``benchmark`` (:mod:`.benchmark`): controllers x scenarios (faults, latency, camera rate) x seeded trials;
+* ``stress`` (:mod:`.stress`): N randomized trials (worlds, controllers, faults) counting crashes, NaN and over-limit
+  commands (exit 3 when it finds any);
+* ``ros run | sim | config`` (:mod:`.ros`): the ROS 1 node, its simulator, a robot's starting configuration;
+* ``calibrate intrinsics | hand-eye | render-demo`` (:mod:`.calibrate`): camera calibration for a real robot;
 * ``servo visp-4pts`` (:mod:`harvest_servo.cli_servo`, mounted when it imports).
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the flag as typed and the valid range); 130
@@ -25,6 +30,7 @@ from collections.abc import Callable
 
 from harvest_servo import __version__
 from harvest_servo.cli import analyze, demo, log, perception, reproduce, run, simulate, sweep
+from harvest_servo.cli import benchmark as benchmark_cli
 from harvest_servo.cli import config as config_cli
 from harvest_servo.cli.inputs import PROG, Parser, choices_metavar, one_line
 from harvest_servo.errors import HarvestServoError
@@ -57,9 +63,13 @@ def build_parser() -> Parser:
     config_cli.add_parser(sub)
     run.add_parser(sub)
     sweep.add_parser(sub)
+    benchmark_cli.add_parser(sub)
+    __import__("harvest_servo.cli.stress", fromlist=["add_parser"]).add_parser(sub)  # stress (issue 10)
     log.add_parser(sub)
     simulate.add_parser(sub)
     perception.add_parser(sub)
+    __import__("harvest_servo.cli.calibrate", fromlist=["add_parser"]).add_parser(sub)  # calibrate (issue 11)
+    __import__("harvest_servo.cli.ros", fromlist=["add_parser"]).add_parser(sub)  # ros run|sim|config
     _mount_servo(sub)
     sub.metavar = choices_metavar(sub)
     return p

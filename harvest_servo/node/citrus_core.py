@@ -8,7 +8,8 @@ size-based depth (5)-(6)) -> :class:`~harvest_servo.control.rotate_then_translat
 rotation (12), then robust translation (20) + (23)) -> :class:`~harvest_servo.safety.stage.SafetyStage` (limits) ->
 :class:`~harvest_servo.node.watchdog.Watchdog` (staleness, clock jumps, smooth halt). Fixed-camera images only
 update the localisation. The controller's ``dt`` is the time since the previous command (clamped to the camera
-period's range ``[period / 4, timeout]``).
+period's range ``[period / 4, timeout]``); a halt step's ``dt`` is at most the watchdog timer's period
+``tick_period_s`` (half the camera period), so that a halt decelerates at ``v_decel`` from the last command.
 
 Sign convention: the output is the camera twist ``[v_c, w_c]`` (m/s, rad/s) in the CIH optical frame (x right, y
 down, z along the optical axis), as (12), (20), (23); ``frame_id`` names that frame. The node is one robot
@@ -76,6 +77,7 @@ class CitrusNodeCore:
         lim = to_limits(cfg)
         self.watchdog = Watchdog(WatchdogLimits(lim.timeout_s, lim.v_decel, lim.w_decel))
         self.period_s = 1.0 / cfg.cameras[HAND].rate_hz
+        self.tick_period_s = self.period_s / 2  # the watchdog timer of a wrapper: twice the camera rate
         self.frame_ids = {n: camera_frame(n) for n in self.CAMERAS}
         self.models: dict[str, PinholeCamera] = {n: to_camera(cfg, n) for n in self.CAMERAS}
         self.fixed_pose: SE3 = to_pose(cfg, FIXED)
@@ -152,7 +154,7 @@ class CitrusNodeCore:
             self.watchdog.time_jump(now)
             self._v, self._w = v, w
             self.node_status = NodeStatus.TIME_JUMP
-            return self._halt(now, self.period_s, Status.STALE, NodeStatus.TIME_JUMP, detections)
+            return self._halt(now, self.tick_period_s, Status.STALE, NodeStatus.TIME_JUMP, detections)
         if image_stamp is not None:
             self._hand_stamp = max(image_stamp, self._hand_stamp) if np.isfinite(self._hand_stamp) else image_stamp
         dt = self.period_s if self._last_cmd_t is None else now - self._last_cmd_t
@@ -160,7 +162,8 @@ class CitrusNodeCore:
         if self.watchdog.stale(self._hand_stamp, now):
             if not np.isfinite(self._hand_stamp):
                 return self._out(now, False, NodeStatus.WAITING, Status.OK, detections)
-            return self._halt(now, dt, Status.STALE, NodeStatus.HALTING, detections)
+            # one halt step per timer tick: the first one starts from the last command, never a jump to zero
+            return self._halt(now, min(dt, self.tick_period_s), Status.STALE, NodeStatus.HALTING, detections)
         if image_stamp is None:  # fresh images drive the commands; the timer only halts
             return self._out(now, False, self.node_status, Status.OK, detections)
         if pose is None:

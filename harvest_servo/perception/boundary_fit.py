@@ -21,7 +21,7 @@ import numpy as np
 
 from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError, require_range
 
-__all__ = ["EDGE_OFFSET_PX", "CircleFit", "EllipseFit", "ellipse_residual", "fit_circle_ransac",
+__all__ = ["EDGE_OFFSET_PX", "CircleFit", "EllipseFit", "contour_bend", "ellipse_residual", "fit_circle_ransac",
            "fit_ellipse_ransac", "trusted_contour_points"]
 
 #: Hypotheses of the RANSAC circle are scored on at most this many contour points (evenly spaced along it).
@@ -183,3 +183,30 @@ def trusted_contour_points(contour: np.ndarray, occluder: np.ndarray | None, ima
         v = np.clip(c[:, 1] - offset[1], 0, occluder.shape[0] - 1)
         ok &= ~occluder[v, u].astype(bool)
     return ok
+
+
+def contour_bend(contour: np.ndarray, window: int = 8, smooth: int = 2) -> np.ndarray:
+    """``(N,)`` px: the signed sagitta of a closed contour ``(N, 2)`` at each point, the distance of the point from
+    the chord between its neighbours ``window`` points before and after it, positive outwards (a convex stretch,
+    about ``window^2 / (2 r)`` on a circle of radius ``r``), negative where the contour bends inwards (a bite of an
+    occluder, the junction of two fruit) and about 0 along a straight edge. A fruit's own outline is convex; an
+    occluder in front of a fruit cuts a straight or concave edge into its silhouette, whatever colour it has. The
+    orientation of the contour does not matter (its signed area gives the outside). ``smooth``: the sagitta is
+    averaged over ``2 smooth + 1`` consecutive points (a digital straight edge's staircase reads up to ~0.5 px
+    point by point, ~0.4 px averaged over 5 at ``window = 8``)."""
+    c = np.asarray(contour, float).reshape(-1, 2)
+    n = len(c)
+    if n < 3:
+        return np.zeros(n)
+    k = max(1, min(int(window), (n - 1) // 2))
+    a, b = np.roll(c, k, axis=0), np.roll(c, -k, axis=0)
+    t = b - a
+    cross = t[:, 0] * (c[:, 1] - a[:, 1]) - t[:, 1] * (c[:, 0] - a[:, 0])
+    x, y = c[:, 0], c[:, 1]
+    signed_area = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    sign = -1.0 if signed_area >= 0 else 1.0
+    bend = sign * cross / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-9)
+    if smooth > 0 and n > 2 * smooth + 1:  # the mean over 2 smooth + 1 points: less of the pixel staircase
+        w = 2 * int(smooth) + 1
+        bend = np.convolve(np.r_[bend[-smooth:], bend, bend[:smooth]], np.ones(w) / w, "valid")
+    return bend

@@ -64,6 +64,7 @@ from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError,
 from harvest_servo.perception.boundary_fit import (
     EDGE_OFFSET_PX,
     CircleFit,
+    contour_bend,
     ellipse_residual,
     fit_circle_ransac,
     fit_ellipse_ransac,
@@ -244,6 +245,11 @@ def _check_params(p: _Params) -> None:
     require_range("min_fit_explained", p.min_fit_explained, 0.0, 1.0)
 
 
+#: Contour points either side of a point for its bend (:func:`~harvest_servo.perception.boundary_fit.contour_bend`)
+#: and the sagitta (px) above which the contour is convex there (a circle of radius up to ~50 px at 8 points).
+_BEND_WINDOW = 8
+_CONVEX_SAGITTA_PX = 0.6
+
 #: Inliers per px of the arc they span (a contour has about 0.8: 1 per axis step, 1/sqrt(2) per diagonal one).
 _MIN_ARC_DENSITY = 0.6
 
@@ -355,12 +361,43 @@ def _fit(pts: np.ndarray, vis_area: float, vis_axes: np.ndarray, rng: np.random.
 @dataclass(frozen=True)
 class _Roi:
     """One contour's region of interest: its corner ``(u0, v0)`` in the image, the class-and-occluder ``union``
-    mask (whole image, uint8 0/1) and the image shape ``(H, W)``."""
+    mask (whole image, uint8 0/1), the image shape ``(H, W)`` and the ``backdrop`` (whole image, uint8 0/1, or
+    ``None``): the occluder pixels of a component so large that it is the scene's background (:func:`_backdrop`)."""
 
     u0: int
     v0: int
     union: np.ndarray
     shape: tuple[int, int]
+    backdrop: np.ndarray | None = None
+    unknown: np.ndarray | None = None
+
+
+#: An occluder component covering at least this fraction of the image is the scene's background (the grove's tan
+#: ground in bark colour covers ~70 % of the survey view; the densest foliage of the evaluation scenes <= 41 %).
+_BACKDROP_FRACTION = 0.5
+
+
+def _backdrop(occ: np.ndarray) -> np.ndarray | None:
+    """``(H, W) uint8`` 0/1: the occluder pixels (``occ``, uint8) of the components that cover at least
+    :data:`_BACKDROP_FRACTION` of the image (the occluder colour is the background's there); ``None`` if none."""
+    _, lab, stats, _ = cv2.connectedComponentsWithStats((occ > 0).astype(np.uint8), connectivity=8)
+    big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= _BACKDROP_FRACTION * occ.size)
+    big = big[big > 0]
+    if big.size == 0:
+        return None
+    return np.isin(lab, big).astype(np.uint8)
+
+
+def _unknown(union: np.ndarray) -> np.ndarray | None:
+    """``(H, W) int32``: the labels (1, 2, ...) of the connected components of pixels of no class or occluder
+    colour that are smaller than :data:`_BACKDROP_FRACTION` of the image (things in the scene, not its background;
+    0 elsewhere); ``None`` if there are none."""
+    _, lab, stats, _ = cv2.connectedComponentsWithStats((union == 0).astype(np.uint8), connectivity=8)
+    small = stats[:, cv2.CC_STAT_AREA] < _BACKDROP_FRACTION * union.size
+    small[0] = False
+    if not small.any():
+        return None
+    return np.where(small[lab], lab, 0).astype(np.int32)
 
 
 def _depth(depth: np.ndarray | None, roi: _Roi, piece: np.ndarray) -> float:
@@ -388,9 +425,36 @@ def _measure(cnt: np.ndarray, piece: np.ndarray, roi: _Roi, thr: ColorThresholds
     pts = cnt.reshape(-1, 2).astype(float)
     H, W = roi.shape
     touches = bool(np.any((pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= W - 1) | (pts[:, 1] >= H - 1)))
-    others = roi.union[roi.v0:roi.v0 + h, roi.u0:roi.u0 + w] & (1 - piece)
+    bend = contour_bend(pts, _BEND_WINDOW)
+    union = roi.union
+    if roi.unknown is not None:
+        # a thing of no known colour (the robot's gripper) that cuts a straight or concave edge into the blob is in
+        # front of the fruit: an occluder (for the trusted outline and the fits' support), not background
+        r0 = p.occluder_margin_px + 1
+        q = pts[bend < _CONVEX_SAGITTA_PX].astype(int)
+        labs = set()
+        if len(q):
+            for du in range(-r0, r0 + 1):
+                for dv in range(-r0, r0 + 1):
+                    uu = np.clip(q[:, 0] + du, 0, W - 1)
+                    vv = np.clip(q[:, 1] + dv, 0, H - 1)
+                    labs.update(int(x) for x in np.unique(roi.unknown[vv, uu]))
+        labs.discard(0)
+        if labs:
+            union = union | np.isin(roi.unknown, sorted(labs)).astype(np.uint8)
+    others = union[roi.v0:roi.v0 + h, roi.u0:roi.u0 + w] & (1 - piece)
     occ = cv2.dilate(others, _kernel(2 * p.occluder_margin_px + 1)) if p.occluder_margin_px > 0 else others
     trusted = trusted_contour_points(pts, occ, roi.shape, offset=off)
+    if roi.backdrop is not None:
+        # an occluder colour that is also the scene's background (the grove's bark and its tan ground): along it a
+        # convex stretch of the contour is the fruit's own outline (an occluder in front of the fruit cuts a
+        # straight or concave edge into it), unless another occluder (a leaf, another fruit) is next to it too
+        near = roi.backdrop[roi.v0:roi.v0 + h, roi.u0:roi.u0 + w] & others
+        rest = others & (1 - near)
+        if p.occluder_margin_px > 0:
+            rest = cv2.dilate(rest, _kernel(2 * p.occluder_margin_px + 1))
+        own = trusted_contour_points(pts, rest, roi.shape, offset=off)
+        trusted |= own & (bend >= _CONVEX_SAGITTA_PX)
     occl_frac = float(1.0 - trusted.mean()) if len(trusted) else 0.0
     elongated = bool(vaxes[1] <= 0 or vaxes[0] > p.max_elongation * vaxes[1])
 
@@ -422,7 +486,7 @@ def _measure(cnt: np.ndarray, piece: np.ndarray, roi: _Roi, thr: ColorThresholds
         return [blob(vis_c, vaxes, area, ang, False, float("nan"), unfitted_conf, piece, pts, False, occl_frac)]
     # 2. the fruit circles of the blob (one, or a cluster)
     good = trusted
-    circles = _circles(pts, good, piece, off, roi.union, float(vaxes[0]), rng, p) if good.sum() >= 8 else []
+    circles = _circles(pts, good, piece, off, union, float(vaxes[0]), rng, p) if good.sum() >= 8 else []
     if len(circles) >= 2 and p.split_touching:
         uu = np.arange(w, dtype=float)[None, :] + off[0]
         vv = np.arange(h, dtype=float)[:, None] + off[1]
@@ -536,6 +600,9 @@ def detect_color(rgb: np.ndarray, thresholds: ColorThresholds | Sequence[ColorTh
             occ &= ~m
         union |= occ
     union = (union > 0).astype(np.uint8)
+    backdrop = _backdrop(occ) if occluders else None
+    # where an occluder colour is the background, a thing of no known colour is in the scene (in front of it)
+    unknown = _unknown(union) if backdrop is not None else None
     margin = p.occluder_margin_px + 1
     out: list[Blob] = []
     for thr, m in zip(classes, masks, strict=True):
@@ -550,7 +617,7 @@ def detect_color(rgb: np.ndarray, thresholds: ColorThresholds | Sequence[ColorTh
             X1, Y1 = min(shape[1], x + w + margin), min(shape[0], y + h + margin)
             piece = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
             cv2.drawContours(piece, [cnt], -1, 1, cv2.FILLED, offset=(-X0, -Y0))
-            found += _measure(cnt, piece, _Roi(X0, Y0, union, shape), thr, depth, rng, p)
+            found += _measure(cnt, piece, _Roi(X0, Y0, union, shape, backdrop, unknown), thr, depth, rng, p)
         out += _merge_fragments(found) if p.merge_fragments else found
     out.sort(key=lambda b: -b.area_px2)
     return out

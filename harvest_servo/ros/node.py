@@ -51,6 +51,15 @@ def info_topic(camera: str) -> str:
     return f"/camera_{camera}/camera_info"
 
 
+def param_value(x: Any) -> Any:
+    """The configuration as parameter-server data: XML-RPC has no None, so unset keys are left out."""
+    if isinstance(x, dict):
+        return {str(k): param_value(v) for k, v in x.items() if v is not None}
+    if isinstance(x, (list, tuple)):
+        return [param_value(v) for v in x if v is not None]
+    return x
+
+
 def master_online() -> bool:
     import rosgraph
 
@@ -74,7 +83,7 @@ class RosCitrusNode:
 
         self.rospy = rospy
         rospy.init_node(name, anonymous=False)
-        rospy.set_param("~config", to_dict(cfg))
+        rospy.set_param("~config", param_value(to_dict(cfg)))
         self.core = CitrusNodeCore(cfg, clock=lambda: rospy.Time.now().to_sec())
         self.lock = threading.Lock()
         self.tf_buffer = tf2_ros.Buffer()
@@ -90,8 +99,7 @@ class RosCitrusNode:
         self.subs += [rospy.Subscriber(image_topic(c), Image, self._on_image, c, queue_size=1, buff_size=2**24)
                       for c in (HAND, FIXED)]
         self.subs.append(rospy.Subscriber("/joint_states", JointState, self._on_joints, queue_size=1))
-        period = self.core.period_s
-        self.timers = [rospy.Timer(rospy.Duration(period / 2), self._on_tick),
+        self.timers = [rospy.Timer(rospy.Duration(self.core.tick_period_s), self._on_tick),
                        rospy.Timer(rospy.Duration(0.5), self._on_diag_timer),
                        rospy.Timer(rospy.Duration(1.0), self._on_master_check)]
         self._master_misses = 0

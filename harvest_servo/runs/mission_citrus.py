@@ -407,8 +407,14 @@ class CitrusSkills:
 
     # --- Skills -----------------------------------------------------------------------------------------------
     def _in_reach(self, o: Observation) -> bool:
-        lo, hi = (np.asarray(c, float) for c in self.world.grove.params.fruit_box)
-        return bool(np.all(o.mean >= lo - REACH_MARGIN_M) and np.all(o.mean <= hi + REACH_MARGIN_M))
+        """Whether the fruit may be in reach: a point within 3 sigma along the observation's longest axis (the
+        viewing ray: the depth from size is the weak direction) lies in the reach box grown by ``REACH_MARGIN_M``."""
+        lo, hi = (np.asarray(c, float) - m for c, m in zip(self.world.grove.params.fruit_box,
+                                                             (REACH_MARGIN_M, -REACH_MARGIN_M), strict=True))
+        val, vec = np.linalg.eigh(o.cov)
+        axis = vec[:, -1] * np.sqrt(max(float(val[-1]), 0.0))
+        pts = o.mean[None] + np.linspace(-3.0, 3.0, 25)[:, None] * axis[None]
+        return bool(np.any(np.all((pts >= lo) & (pts <= hi), axis=1)))
 
     def survey(self) -> SkillResult:
         w = self.world

@@ -62,7 +62,6 @@ from harvest_servo.errors import HarvestServoError
 from harvest_servo.report.markdown import cell, format_value
 from harvest_servo.runner import Runner
 from harvest_servo.runs.execute import COMPATIBLE, execute
-from harvest_servo.safety.limits import row_norms
 from harvest_servo.stages.recorder import Recorder
 from harvest_servo.stages.records import Command, JointCommand, RobotState, Status
 from harvest_servo.sweeps.backends import Backend, LocalBackend, Trial
@@ -386,11 +385,20 @@ class CommandCounter:
             bounds = (np.asarray(g.lower, float), np.asarray(g.upper, float))
         return CommandCounter(s.v_max_m_s, s.w_max_rad_s, qdot, bounds, twist_joints=cfg.robot.kind == "free_flyer")
 
-    def _twist(self, v: np.ndarray, w: np.ndarray) -> tuple[bool, bool]:
-        v, w = np.reshape(np.asarray(v, float), (-1, 3)), np.reshape(np.asarray(w, float), (-1, 3))
-        if not (np.isfinite(v).all() and np.isfinite(w).all()):
+    @staticmethod
+    def _norm(x: Any) -> float:
+        """The largest row norm of ``x`` (..., 3) (``math.hypot``: no overflow); NaN if ``x`` holds a non-finite
+        value. Plain floats: a tick's command is one row, where numpy's per-call overhead would dominate."""
+        lst = np.asarray(x, float).ravel().tolist()
+        if not all(map(math.isfinite, lst)):
+            return math.nan
+        return max((math.hypot(*lst[i:i + 3]) for i in range(0, len(lst), 3)), default=0.0)
+
+    def _twist(self, v: Any, w: Any) -> tuple[bool, bool]:
+        """(NaN, over the limit) of the twist ``(v, w)``; tracks the largest norms."""
+        vn, wn = self._norm(v), self._norm(w)
+        if math.isnan(vn) or math.isnan(wn):
             return True, False
-        vn, wn = float(np.max(row_norms(v), initial=0.0)), float(np.max(row_norms(w), initial=0.0))
         self.max_v, self.max_w = max(self.max_v, vn), max(self.max_w, wn)
         return False, vn > self.v_max + TOLERANCE or wn > self.w_max + TOLERANCE
 
@@ -477,14 +485,16 @@ def command_tap(tap: Recorder) -> Iterator[Recorder]:
 
 
 # --- one trial --------------------------------------------------------------------------------------------------------
-def _where(exc: BaseException) -> str | None:
-    tb = traceback.extract_tb(exc.__traceback__)
-    if not tb:
+def _where(exc: BaseException, depth: int = 4) -> str | None:
+    """The innermost ``depth`` frames of ``exc``'s traceback, outermost first: ``file:line in function > ...``."""
+    frames = traceback.extract_tb(exc.__traceback__)[-depth:]
+    if not frames:
         return None
-    f = tb[-1]
-    name = f.filename
-    root = name.rfind("harvest_servo" + os.sep)
-    return f"{name[root:] if root >= 0 else name}:{f.lineno} in {f.name}"
+    parts = []
+    for f in frames:
+        root = f.filename.rfind("harvest_servo" + os.sep)
+        parts.append(f"{f.filename[root:] if root >= 0 else f.filename}:{f.lineno} in {f.name}")
+    return " > ".join(parts)
 
 
 def stress_trial(cfg: RunConfig) -> dict[str, Any]:

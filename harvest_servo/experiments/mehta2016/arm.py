@@ -79,8 +79,12 @@ class ArmTwistRobot:
 
     def state(self, world: CitrusWorld, t: float) -> RobotState:
         """The encoders of ``world.body`` (any body with joint positions ``q``: the kinematic arm, a MuJoCo arm)
-        through the robot's own model; the IR switch from ``world.proximity()``."""
-        self.model.set_q(world.body.q)  # type: ignore[attr-defined]
+        through the robot's own model; the IR switch from ``world.proximity()``. A reading beyond a joint's position
+        limit (encoder noise, an arm resting on its limit) is clipped into the model's range: the model cannot pose
+        the arm outside it, and the solver then treats the joint as at its limit."""
+        chain = self.model.chain
+        q = np.asarray(world.body.q, float)  # type: ignore[attr-defined]
+        self.model.set_q(np.clip(q, chain.q_min, chain.q_max))
         P = self.model.camera_pose()
         return RobotState(SE3(P.R[None], P.t[None]), q=self.model.q, proximity=world.proximity(), time_s=t)
 
