@@ -1,5 +1,6 @@
 """``harvest-servo ros run CONFIG`` / ``ros sim CONFIG`` / ``ros config``: the ROS 1 node and its simulator
-(docs/ros.md).
+(docs/ros.md); ``ros replay CONFIG BAG`` replays a recorded bag into the node offline (JSON summary on stdout);
+``ros export-calibration BAG --out DIR`` writes a bag's images and tf poses in the calibration format.
 
 CONFIG is a YAML file, a preset name, or ``ros_citrus`` (``ros_citrus_vga``: 640 x 480 cameras), the ``mehta2016``
 preset with the settings a loop over the wire needs (:data:`harvest_servo.node.configs.ROS_CITRUS_OVERRIDES`);
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from harvest_servo.cli.inputs import CliInputError, add_number
+from harvest_servo.cli.inputs import CliInputError, OutputDirType, add_number
 
 ENCODINGS = ("rgb8", "bgr8")
 
@@ -51,6 +52,45 @@ def _show(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _bag(ns: argparse.Namespace) -> str:
+    from pathlib import Path
+
+    if not Path(ns.bag).is_file():
+        raise CliInputError(f"argument BAG: {ns.bag!r} is not a readable file")
+    return str(ns.bag)
+
+
+def _replay(ns: argparse.Namespace) -> int:
+    import json
+    import math
+
+    import numpy as np
+
+    from harvest_servo.ros.bag import replay_bag
+
+    bag = _bag(ns)
+    res = replay_bag(bag, _config(ns))
+    cmds = [o for o in res.commands if math.isfinite(o.image_stamp_s)]
+    lat = [o for o in res.outputs if o.publish]
+    seen = sum(1 for o in cmds if o.detections.get("hand"))
+    v = np.array([np.linalg.norm(o.v) for o in lat]) if lat else np.zeros(0)
+    summary = {"bag": bag, "images": res.images, "commands": len(lat), "commands_from_images": len(cmds),
+               "images_with_hand_detection": seen,
+               "max_speed_m_s": float(v.max()) if v.size else 0.0,
+               "final_node_status": str(res.outputs[-1].node_status) if res.outputs else None}
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _export(ns: argparse.Namespace) -> int:
+    from harvest_servo.ros.bag import export_calibration
+
+    res = export_calibration(_bag(ns), ns.out, image_topic_name=ns.image_topic, base_frame=ns.base,
+                             flange_frame=ns.flange, every=int(ns.every), max_images=ns.max_images)
+    print(f"{res.written} images with poses ({res.skipped} without a tf at their stamp) -> {res.poses_path}")
+    return 0 if res.written else 1
+
+
 def _add_config(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", metavar="CONFIG", help="ros_citrus, ros_citrus_vga, a preset name or a YAML file")
     p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE", default=[],
@@ -59,7 +99,8 @@ def _add_config(p: argparse.ArgumentParser) -> None:
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("ros", help="the ROS 1 node (ros run) and its simulator (ros sim)", description=__doc__)
-    rsub = p.add_subparsers(dest="ros_command", metavar="{run,sim,config}", required=True)
+    rsub = p.add_subparsers(dest="ros_command", metavar="{run,sim,replay,export-calibration,config}",
+                             required=True)
     r = rsub.add_parser("run", help="the citrus node: images in, camera twists out (needs roscore)",
                         description=__doc__)
     _add_config(r)
@@ -74,6 +115,22 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     s.add_argument("--encoding", choices=ENCODINGS, default="rgb8", help="colour image encoding")
     s.add_argument("--no-depth", action="store_true", help="do not publish the depth images")
     s.set_defaults(func=_sim)
+    rp = rsub.add_parser("replay", help="replay a recorded bag into the node offline (no roscore); JSON summary",
+                         description=__doc__)
+    _add_config(rp)
+    rp.add_argument("bag", metavar="BAG", help="a bag with the camera images, camera_info and tf")
+    rp.set_defaults(func=_replay)
+    e = rsub.add_parser("export-calibration", help="a bag's images + tf poses in the calibration format",
+                        description=__doc__)
+    e.add_argument("bag", metavar="BAG", help="a bag with an image topic and tf")
+    e.add_argument("--out", type=OutputDirType(), metavar="DIR", required=True,
+                   help="directory for img_NNN.png and poses.yaml (docs/calibration.md)")
+    e.add_argument("--image-topic", default="/camera_hand/image_raw", help="the image topic")
+    e.add_argument("--base", default="base", help="the robot's base frame")
+    e.add_argument("--flange", default=None, help="the flange frame (default: the images' frame_id)")
+    add_number(e, "--every", lo=1, hi=1e6, integer=True, default=1, help="keep every n-th image")
+    add_number(e, "--max-images", lo=1, hi=1e6, integer=True, default=None, help="stop after this many images")
+    e.set_defaults(func=_export)
     c = rsub.add_parser("config", help="print the ros_citrus configuration as YAML", description=__doc__)
     c.add_argument("--vga", action="store_true", help="640 x 480 cameras")
     c.set_defaults(func=_show)

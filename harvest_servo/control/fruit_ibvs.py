@@ -55,7 +55,7 @@ from harvest_servo.control.point_features import VISP_MIN_DEPTH_M, interaction_m
 from harvest_servo.control.rotate_then_translate import SwitchingConfig
 from harvest_servo.errors import require_positive, require_range
 from harvest_servo.geometry.twist import Twist
-from harvest_servo.safety.limits import TwistLimits
+from harvest_servo.safety.limits import TwistLimits, limit_twist
 from harvest_servo.stages.records import Command, CommandKind, FruitEstimate, Phase, RobotState, Status
 
 _ROTATE, _TRANSLATE, _REACHED = int(Phase.ROTATE), int(Phase.TRANSLATE), int(Phase.REACHED)
@@ -91,23 +91,6 @@ def rotation_error(X: np.ndarray) -> np.ndarray:
     if X[2] < 0:
         return np.array([math.pi, 0.0, 0.0])
     return np.zeros(3)
-
-
-def limit_twist(v: np.ndarray, w: np.ndarray, limits: TwistLimits, status: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """``(v, w, status)`` finite and within ``limits`` (direction preserved; ``SATURATED`` when scaled)."""
-    if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
-        return np.zeros(3), np.zeros(3), int(Status.NON_FINITE)
-    nv, nw = float(np.linalg.norm(v)), float(np.linalg.norm(w))
-    sat = False
-    if nv > limits.v_max:
-        v = v * (limits.v_max * (1 - 1e-12) / nv)
-        sat = True
-    if nw > limits.w_max:
-        w = w * (limits.w_max * (1 - 1e-12) / nw)
-        sat = True
-    if sat and status == int(Status.OK):
-        status = int(Status.SATURATED)
-    return v, w, status
 
 
 @dataclass(frozen=True)
@@ -251,4 +234,4 @@ class FruitIbvs(FruitServoBase):
 
 
 __all__ = ["FeatureSource", "FruitIbvs", "FruitIbvsGains", "FruitServoBase", "fruit_features",
-           "fruit_interaction_matrix", "limit_twist", "rotation_error"]
+           "fruit_interaction_matrix", "rotation_error"]

@@ -51,7 +51,7 @@ from harvest_servo.control.rotate_then_translate import SwitchingConfig
 from harvest_servo.errors import InvalidMeasurementError, require_positive, require_range
 from harvest_servo.estimation.sway_predictor import SwayModel, SwayPredictor
 from harvest_servo.geometry.twist import Twist
-from harvest_servo.safety.limits import TwistLimits
+from harvest_servo.safety.limits import TwistLimits, limit_twist
 from harvest_servo.stages.records import Command, CommandKind, EstimateStatus, FruitEstimate, Phase, RobotState, Status
 
 _ROTATE, _TRANSLATE, _REACHED = int(Phase.ROTATE), int(Phase.TRANSLATE), int(Phase.REACHED)
@@ -338,7 +338,7 @@ class PredictiveRobustController:
         if X[2] > 0:
             e_v1 = np.array([cam.fx * X[0] / X[2], cam.fy * X[1] / X[2]])
             e_v2 = g.alpha * X[2] - cfg.z_d
-        v_c, w_c, status = self._limit(v_c, w_c, status)
+        v_c, w_c, status = limit_twist(v_c, w_c, self.limits, status)
         return v_c, w_c, status, e_w, e_v1, e_v2
 
     def _hand_update(self, tr: _Trial, m_hand: np.ndarray, z: float, stamp: float, t: float) -> None:
@@ -360,22 +360,6 @@ class PredictiveRobustController:
         tr.predictor.update(m_hand, stamp, max(2.0 * sig, 1e-5))
         tr.last_hand = t
 
-    def _limit(self, v: np.ndarray, w: np.ndarray, status: int) -> tuple[np.ndarray, np.ndarray, int]:
-        """Finite and within ``limits`` (direction preserved)."""
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
-            return np.zeros(3), np.zeros(3), int(Status.NON_FINITE)
-        lim = self.limits
-        nv, nw = float(np.linalg.norm(v)), float(np.linalg.norm(w))
-        sat = False
-        if nv > lim.v_max:
-            v = v * (lim.v_max * (1 - 1e-12) / nv)
-            sat = True
-        if nw > lim.w_max:
-            w = w * (lim.w_max * (1 - 1e-12) / nw)
-            sat = True
-        if sat and status == int(Status.OK):
-            status = int(Status.SATURATED)
-        return v, w, status
 
 
 __all__ = ["PredictiveRobustController", "PredictiveRobustGains", "loop_gains", "robust_term"]

@@ -9,5 +9,7 @@ pose), the configured perception -> estimation -> controller -> safety stages, a
   interface;
 * :mod:`.synthetic` — :class:`~.synthetic.SyntheticCitrusSim`, the simulator on the other end of the wire
   (kinematic free-flying camera, rendered synthetic images);
+* :mod:`.tomato_core` — :class:`~.tomato_core.TomatoNodeCore`, the tomato SCARA (Wang et al.) on joint setpoints;
+* :mod:`.tomato_sim` — :class:`~.tomato_sim.SyntheticTomatoSim`, its kinematic sim with rendered ETH / EIH cameras;
 * :mod:`.configs` — the node's configuration (a validated :class:`~harvest_servo.config.schema.RunConfig`).
 """

@@ -25,6 +25,7 @@ class NodeStatus(ByName, IntEnum):
     HALTING = 2  # the camera stream stopped (or a time jump): the last command is decelerated to zero
     HALTED = 3  # the halt is complete: nothing more is published until fresh images arrive
     TIME_JUMP = 4  # the clock jumped (backwards, or forward by more than the timeout): state reset, halting
+    DONE = 5  # a setpoint-driven event's state machine ended (the tomato node): nothing more until a restart
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +64,8 @@ class NodeOutput:
     a completed halt: never a stale command); ``v``/``w`` the camera twist (m/s, rad/s) in ``frame_id`` or
     ``setpoint_m`` (base frame) for a setpoint-driven arm; ``status`` the command's status after safety;
     ``latency_s`` image stamp -> command stamp (NaN when no image drove this step); ``detections`` per camera of
-    this step; ``target_m`` the estimated fruit in ``frame_id`` (NaN if unknown)."""
+    this step; ``target_m`` the estimated fruit in ``frame_id`` (NaN if unknown); ``joint_names`` /
+    ``joint_positions`` the joint setpoint (m, rad) of a setpoint-driven arm (the tomato SCARA), else empty / None."""
 
     stamp_s: float
     publish: bool
@@ -79,6 +81,8 @@ class NodeOutput:
     detections: dict[str, tuple[Detection, ...]] = field(default_factory=dict)
     target_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     errors: dict[str, float] = field(default_factory=dict)
+    joint_names: tuple[str, ...] = ()
+    joint_positions: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,7 +9,8 @@ Publishes: ``/harvest_servo/cmd_twist`` (``geometry_msgs/TwistStamped``, frame `
 while fresh, the smooth halt after a stream stops, then nothing), ``/harvest_servo/markers``
 (``visualization_msgs/MarkerArray``: the target estimate, the detections' viewing rays), ``/diagnostics``
 (``diagnostic_msgs/DiagnosticArray``: node status, command status, phase, latency median / p99 / last (ms),
-counts), and the whole configuration as the private parameter ``~config`` (a dict of the YAML).
+counts, the stamp of the image that drove the step and its hand-camera detections ``u,v;...`` px), and the whole
+configuration as the private parameter ``~config`` (a dict of the YAML).
 Exit: 0 on SIGINT (rospy's handler) and 1 with one line when roscore goes away (checked every second).
 """
 
@@ -58,6 +59,23 @@ def param_value(x: Any) -> Any:
     if isinstance(x, (list, tuple)):
         return [param_value(v) for v in x if v is not None]
     return x
+
+
+def detections_text(dets: Any) -> str:
+    """Detections as ``"u,v;u,v"`` (px, 3 decimals; the centroids of this step's image): the diagnostics' key
+    ``detections_hand_px``, so that a recorded run shows what the node saw (rosbag replay compares it)."""
+    out = []
+    for d in dets:
+        c = np.asarray(d.centroid_px, float).reshape(-1, 2)
+        if c.size and np.all(np.isfinite(c[0])):
+            out.append(f"{c[0, 0]:.3f},{c[0, 1]:.3f}")
+    return ";".join(out)
+
+
+def parse_detections_text(text: str) -> np.ndarray:
+    """The inverse of :func:`detections_text`: an (N, 2) array (px)."""
+    pts = [[float(x) for x in p.split(",")] for p in text.split(";") if p]
+    return np.asarray(pts, float).reshape(-1, 2)
 
 
 def master_online() -> bool:
@@ -226,7 +244,9 @@ class RosCitrusNode:
                   "phase": "" if out.phase is None else str(out.phase),
                   "latency_last_ms": ms(out.latency_s), "latency_median_ms": ms(lat["latency_median_s"]),
                   "latency_p99_ms": ms(lat["latency_p99_s"]), "latency_count": str(lat["latency_count"]),
-                  "joint_states": "0" if self.joints is None else str(len(self.joints.name))}
+                  "joint_states": "0" if self.joints is None else str(len(self.joints.name)),
+                  "image_stamp_s": "nan" if not math.isfinite(out.image_stamp_s) else f"{out.image_stamp_s:.6f}",
+                  "detections_hand_px": detections_text(out.detections.get(HAND, ()))}
         values.update({k: str(v) for k, v in self.core.counts.items()})
         st.values = [KeyValue(k, v) for k, v in values.items()]
         arr = DiagnosticArray()
@@ -252,5 +272,5 @@ def run_node(cfg: RunConfig) -> int:
     return RosCitrusNode(cfg).spin()
 
 
-__all__ = ["BASE_FRAME", "DIAGNOSTICS_TOPIC", "MARKER_TOPIC", "TWIST_TOPIC", "RosCitrusNode", "image_topic",
-           "info_topic", "master_online", "run_node"]
+__all__ = ["BASE_FRAME", "DIAGNOSTICS_TOPIC", "MARKER_TOPIC", "TWIST_TOPIC", "RosCitrusNode", "detections_text",
+           "image_topic", "info_topic", "master_online", "parse_detections_text", "run_node"]

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harvest_servo.errors import InvalidParameterError, require_range
+from harvest_servo.stages.records import Status
 
 EPS = float(np.finfo(float).eps)
 SHRINK = 1.0 - 8.0 * EPS  # a saturated norm lands at limit * SHRINK <= limit after any rounding
@@ -75,6 +76,25 @@ class JointLimits:
         """From any robot model with ``q_min``, ``q_max`` and ``qdot_max`` arrays."""
         return JointLimits(np.asarray(chain.q_min), np.asarray(chain.q_max),  # type: ignore[attr-defined]
                            np.asarray(chain.qdot_max), margin)  # type: ignore[attr-defined]
+
+
+def limit_twist(v: np.ndarray, w: np.ndarray, limits: TwistLimits, status: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """One robot's camera twist ``(v, w)`` made finite and within ``limits``: a non-finite twist -> zero and
+    ``NON_FINITE``; a norm over its limit scaled down (direction preserved) and ``status`` -> ``SATURATED`` when it
+    was ``OK``. Returns ``(v, w, status)``."""
+    if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
+        return np.zeros(3), np.zeros(3), int(Status.NON_FINITE)
+    nv, nw = float(np.linalg.norm(v)), float(np.linalg.norm(w))
+    sat = False
+    if nv > limits.v_max:
+        v = v * (limits.v_max * (1 - 1e-12) / nv)
+        sat = True
+    if nw > limits.w_max:
+        w = w * (limits.w_max * (1 - 1e-12) / nw)
+        sat = True
+    if sat and status == int(Status.OK):
+        status = int(Status.SATURATED)
+    return v, w, status
 
 
 def row_norms(x: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ import contextlib
 import resource
 import sys
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,12 +56,30 @@ def default_trial() -> Trial:
     return run_trial
 
 
-def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
+def progress_bar(total: int, initial: int, enabled: bool, desc: str = "sweep") -> Any:
+    """A tqdm bar on stderr (``initial`` rows already done), only when ``enabled`` and stderr is a terminal; else a
+    null context yielding None."""
     if not (enabled and sys.stderr.isatty()):
         return contextlib.nullcontext(None)
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, unit="trial", file=sys.stderr, dynamic_ncols=True, desc="sweep")
+    return tqdm(total=total, initial=initial, unit="trial", file=sys.stderr, dynamic_ncols=True, desc=desc)
+
+
+def run_rows(store: Any, backend: Backend, trial: Trial, tasks: Iterable[tuple[Any, Any]], *, total: int,
+             progress: bool, desc: str = "sweep") -> int:
+    """Run ``tasks`` (``(row, config)`` pairs) on ``backend`` with ``trial``, appending each outcome to ``store`` as
+    it arrives (streamed: a kill keeps every finished row), with a progress bar; returns the number of rows run."""
+    n_run = 0
+    with progress_bar(total, store.n_done, progress, desc) as bar:
+        with contextlib.closing(backend.run(trial, tasks)) as results:
+            for row, outcome in results:
+                store.append(row, outcome)
+                n_run += 1
+                if bar is not None:
+                    bar.update(1)
+    store.sync()
+    return n_run
 
 
 def run_sweep(plan: SweepPlan, out_dir: Path | str, backend: Backend | None = None, trial: Trial | None = None,
@@ -74,16 +93,8 @@ def run_sweep(plan: SweepPlan, out_dir: Path | str, backend: Backend | None = No
     t0 = time.perf_counter()
     with TrialStore(out_dir, plan, restart=restart) as store:
         n_resumed = store.n_done
-        n_run = 0
-        with _progress_bar(plan.n_rows, n_resumed, progress) as bar:
-            tasks = ((row, plan.config(row)) for row in store.pending())
-            with contextlib.closing(backend.run(trial, tasks)) as results:
-                for row, outcome in results:
-                    store.append(row, outcome)
-                    n_run += 1
-                    if bar is not None:
-                        bar.update(1)
-        store.sync()
+        n_run = run_rows(store, backend, trial, ((row, plan.config(row)) for row in store.pending()),
+                         total=plan.n_rows, progress=progress)
         wall = time.perf_counter() - t0
         files = store.write_tables()
         points = summarize(store.records(), plan.points)

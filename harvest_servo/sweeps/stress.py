@@ -65,7 +65,7 @@ from harvest_servo.runs.execute import COMPATIBLE, execute
 from harvest_servo.stages.recorder import Recorder
 from harvest_servo.stages.records import Command, JointCommand, RobotState, Status
 from harvest_servo.sweeps.backends import Backend, LocalBackend, Trial
-from harvest_servo.sweeps.engine import peak_rss_mb
+from harvest_servo.sweeps.engine import peak_rss_mb, run_rows
 from harvest_servo.sweeps.grid import SweepGrid
 from harvest_servo.sweeps.plan import Row, SweepPlan
 from harvest_servo.sweeps.store import MANIFEST, REPORT_MD, TRIALS, SweepDirError, TrialStore, dumps, write_atomic
@@ -623,14 +623,6 @@ class StressResult:
         return bool(self.metrics.get("complete"))
 
 
-def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
-    if not (enabled and sys.stderr.isatty()):
-        return contextlib.nullcontext(None)
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="trial", file=sys.stderr, dynamic_ncols=True, desc="stress")
-
-
 def _check_dir(out: Path, resume: bool) -> None:
     held = (out / MANIFEST).exists()
     if held and not resume:
@@ -670,19 +662,11 @@ def run_stress(spec: StressSpec, trials: int, out_dir: Path | str, backend: Back
     t0 = time.perf_counter()
     with TrialStore(out, plan) as store:
         n_resumed = store.n_done
-        n_run = 0
         pending: Iterable[Row] = store.pending()
         if stop_after is not None:
             pending = itertools.islice(pending, int(stop_after))
-        with _progress_bar(plan.n_rows, n_resumed, progress) as bar:
-            tasks = ((row, plan.config(row)) for row in pending)
-            with contextlib.closing(backend.run(trial, tasks)) as results:
-                for row, outcome in results:
-                    store.append(row, outcome)
-                    n_run += 1
-                    if bar is not None:
-                        bar.update(1)
-        store.sync()
+        n_run = run_rows(store, backend, trial, ((row, plan.config(row)) for row in pending), total=plan.n_rows,
+                         progress=progress, desc="stress")
         wall = time.perf_counter() - t0
         counts = summarize_trials(store.records())
         n_done = store.n_done
