@@ -12,7 +12,7 @@ from harvest_servo.runs.mission_citrus import CitrusSkills, MissionCitrusWorld, 
 from harvest_servo.runs.simulate_citrus import START_CAMERA
 from harvest_servo.worlds.arm_world import place_arm_for_camera
 from harvest_servo.worlds.mj.arm import PANDA_CAM_IN_FLANGE
-from harvest_servo.worlds.mj.citrus_world import MjCitrusSetup
+from harvest_servo.worlds.mj.citrus_world import MjCitrusSetup, look_at
 from harvest_servo.worlds.mj.grove import GroveParams
 from harvest_servo.worlds.mj.render import gl_backend
 
@@ -132,3 +132,43 @@ def test_the_mission_log_and_outputs(mission, tmp_path):
     assert att[0]["start_s"] == pytest.approx(1.0 / 30.0)  # after the survey: one frame of the 30 Hz camera
     for a in att:
         assert sum(a["step_s"]) == pytest.approx(a["duration_s"])
+
+
+def _grip_in_front(swing_deg: float, **options):
+    """The grip skill alone: the hand camera 0.145 m from a fruit's rest position (the IR switch), looking at it,
+    the stems swung ``swing_deg`` out at the start, no wind."""
+    grove = GroveParams(n_fruit=2, n_leaves=0, seed=0)
+    setup = MjCitrusSetup(grove=grove, physics_dt=1.0 / 600.0)
+    start = place_arm_for_camera(panda(), PANDA_CAM_IN_FLANGE, START_CAMERA)
+    rest = np.array(MissionCitrusWorld(setup, 0, start).grove.fruit[0].rest_position_m)
+    ray = (rest - START_CAMERA.t) / np.linalg.norm(rest - START_CAMERA.t)
+    q = place_arm_for_camera(panda(), PANDA_CAM_IN_FLANGE, look_at(rest - 0.145 * ray, rest), start)
+    world = MissionCitrusWorld(setup, 0, q, wind=False, initial_swing_deg=swing_deg)
+    world.reset(np.random.default_rng([0, 1]))
+    skills = CitrusSkills(world, load_config("mehta2016-panda"), **options)
+    skills.reached = 0
+    try:
+        r = skills._grip()
+        opening = world.arm.gripper_opening(world.data)
+    finally:
+        skills.close()
+    return r, skills, opening
+
+
+def test_the_grip_opens_wide_and_the_optional_servo_holds_the_swinging_fruit():
+    r, skills, opening = _grip_in_front(20.0)
+    assert skills.grip_opening_m == pytest.approx(skills.world.arm_info.max_opening_m)  # the full 90 mm
+    assert skills.grip_log[0]["frames"] == 0  # no servo by default: the blind forward move
+    assert r.ok and skills.held == 0 and opening < 0.08
+    r, skills, opening = _grip_in_front(20.0, grip_servo=True)
+    assert r.ok and skills.held == 0 and opening < 0.08  # both jaws on the fruit, squeezed
+    (log,) = skills.grip_log
+    assert log["tracked"] >= 0.8 * log["frames"] > 0  # the hand camera kept the fruit through the forward move
+    assert 0.0 <= log["waited_s"] <= skills.grip_wait_s + 1e-9  # held the depth while the fruit was off the axis
+
+
+def test_the_grip_options_are_checked():
+    from harvest_servo.errors import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match="grip_opening_m"):
+        _grip_in_front(0.0, grip_opening_m=0.2)

@@ -21,11 +21,20 @@ retrieve, drop, on ONE persistent world (the arm keeps its state from fruit to f
   decides which physical fruit was reached; the truth (the fruit nearest to the optical axis ahead of the camera)
   is recorded in :attr:`CitrusSkills.events` for scoring only. The world's ``target`` (the IR switch's half depth,
   the cameras' order) is the grove fruit nearest to the map's mean.
-* ``GRIP``: the camera (and the TCP, on the same axis 53.4 mm ahead of it) moves along the optical axis at
+* ``GRIP``: the jaws open to ``grip_opening_m`` (default the gripper's full 90 mm: the grove's oranges are 68-84 mm
+  across, the former 80 mm left ~1 mm per side and the jaw tips pushed the fruit off on its stem, issue 9); the
+  camera (and the TCP, on the same axis 53.4 mm ahead of it) moves along the optical axis at
   ``grip_speed_m_s`` (resolved rates from the arm's own model, :class:`ArmCameraWorld`) until the IR range says the
   fruit's centre (the surface plus the nominal half depth) is ``grip_depth_m`` behind the TCP, between the jaws
   (odometry between readings); then the jaws
   close (position servos) and both jaws must touch the same fruit (contacts) -> ok, else ``GRIP_MISSED``.
+  Optional (``grip_servo``, off by default: on seeds 0-3 it harvested less than the wide opening alone, a fruit
+  swinging +-5 cm at ~1.4 Hz is not caught by a 30 Hz lateral servo and the waits cost time): while the fruit's
+  centre is over ``grip_vision_min_depth_m`` away, the hand camera's detections (the approach's detector) feed an
+  alpha-beta tracker (:class:`_SwingTracker`, base frame, the arm's own kinematics) and the camera moves
+  laterally at ``grip_servo_gain_per_s`` x the offset (at most ``grip_lateral_speed_m_s``); it holds its depth
+  while the fruit is off the axis by more than ``grip_align_tol_m`` or moves faster than ``grip_swing_speed_m_s``,
+  for at most ``grip_wait_s`` in all. ``grip_log`` records per grip the frames, fixes, wait and travel.
 * ``DETACH``: pull back along the -optical axis at ``pull_speed_m_s`` while the grove's
   :class:`DetachmentMonitor` reads the stem's weld force; detached -> ok; the fruit out of both jaws for
   ``LOST_S`` first, or ``detach_timeout_s`` -> ``DETACH_FAILED``.
@@ -94,6 +103,11 @@ NEW_FRUIT_SEPARATION_M = 0.12
 #: The mission maps fruit within this margin (m) of the grove's reach box (``GroveParams.fruit_box``: where the arm
 #: can pick): what the cameras see beyond it (fruit out of reach, harvested fruit on the ground) is not a target.
 REACH_MARGIN_M = 0.1
+#: The grip's servo takes the hand camera's detection nearest to where the tracked fruit should be, within this
+#: distance (px); farther ones are other fruit.
+GRIP_GATE_PX = 80.0
+#: The grip's servo counts the fruit as lost after this many camera frames without a fix (then acquires it anew).
+GRIP_LOST_FRAMES = 3
 #: Sampling rate of the mission's run log and video (Hz of simulated time).
 LOG_HZ = 10.0
 #: The fruit counts as out of the jaws after this long without a jaw contact (s).
@@ -194,6 +208,42 @@ class MissionTrace:
                       {"world": "citrus", "controller": "robust_citrus", "perception": perception}, ims)
 
 
+class _SwingTracker:
+    """An alpha-beta filter of the fruit's centre in the base frame from the hand camera's fixes (the grip's lateral
+    servo): ``gains = (alpha, beta)``; :meth:`predict` extrapolates at constant velocity."""
+
+    def __init__(self, gains: tuple[float, float]) -> None:
+        self.alpha, self.beta = (float(g) for g in gains)
+        self.reset()
+
+    def reset(self) -> None:
+        self.position = np.zeros(3)
+        self.velocity = np.zeros(3)
+        self.t: float | None = None
+
+    @property
+    def ready(self) -> bool:
+        return self.t is not None
+
+    def fresh(self, t: float, max_age_s: float) -> bool:
+        return self.t is not None and t - self.t <= max_age_s + 1e-9
+
+    def predict(self, t: float) -> np.ndarray:
+        return self.position if self.t is None else self.position + self.velocity * (t - self.t)
+
+    def update(self, t: float, p: np.ndarray) -> None:
+        p = np.asarray(p, float).reshape(3)
+        if self.t is None or t <= self.t:
+            self.position, self.t = p, float(t)
+            return
+        dt = t - self.t
+        pred = self.position + self.velocity * dt
+        r = p - pred
+        self.position = pred + self.alpha * r
+        self.velocity = self.velocity + self.beta / dt * r
+        self.t = float(t)
+
+
 class _StatusRecorder:
     """Per approach tick: the command's status and whether the hand camera saw the target; every ``every``-th tick
     ``sample(text, status)`` (the mission log and video)."""
@@ -237,8 +287,18 @@ class CitrusSkills:
     close_opening_m: float = 0.0
     grip_depth_m: float = 0.01
     open_opening_m: float = 0.08
+    grip_opening_m: float | None = None
+    grip_servo: bool = False
+    grip_servo_gain_per_s: float = 3.0
+    grip_lateral_speed_m_s: float = 0.1
+    grip_align_tol_m: float = 0.006
+    grip_wait_s: float = 2.0
+    grip_swing_speed_m_s: float = 0.05
+    grip_vision_min_depth_m: float = 0.09
+    grip_track_gains: tuple[float, float] = (0.6, 0.3)
     video: bool = False
     events: list[dict[str, Any]] = field(default_factory=list)
+    grip_log: list[dict[str, Any]] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
     trace: MissionTrace = field(default_factory=MissionTrace)
 
@@ -272,6 +332,17 @@ class CitrusSkills:
         self._approach_k = 0
         self.held: int | None = None  # the grove fruit between the jaws (truth: scoring and contact checks)
         self.reached: int | None = None
+        max_open = float(w.arm_info.max_opening_m)
+        self.grip_opening_m = require_range("grip_opening_m", max_open if self.grip_opening_m is None
+                                            else self.grip_opening_m, 0.0, max_open, lo_open=True)
+        require_range("grip_servo_gain_per_s", self.grip_servo_gain_per_s, 0.0, 0.5 * self.camera_hz)
+        require_range("grip_lateral_speed_m_s", self.grip_lateral_speed_m_s, 0.0, 0.5)
+        require_range("grip_align_tol_m", self.grip_align_tol_m, 0.0, 0.05)
+        require_range("grip_wait_s", self.grip_wait_s, 0.0, self.grip_timeout_s)
+        require_range("grip_swing_speed_m_s", self.grip_swing_speed_m_s, 0.0, 1.0)
+        require_range("grip_vision_min_depth_m", self.grip_vision_min_depth_m, 0.0, 1.0)
+        for name, g in zip(("alpha", "beta"), self.grip_track_gains, strict=True):
+            require_range(f"grip_track_gains {name}", g, 0.0, 1.0, lo_open=True)
 
     # --- helpers ----------------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -561,27 +632,92 @@ class CitrusSkills:
 
     def _grip(self) -> SkillResult:
         w = self.world
-        v = np.array([0.0, 0.0, self.grip_speed_m_s])
-        ir = w.arm.ir_range(w.data)
+        cam = self.setup.hand_camera
+        self._gripper(self.grip_opening_m)
         ahead = TCP_AHEAD_M - self.grip_depth_m  # where the fruit's centre should end up, camera frame z
-        remaining = {"m": (ir + HALF_DEPTH_M - ahead) if np.isfinite(ir) else self.setup.z_prox - ahead,
-                     "travel": 0.0}
+        ir = w.arm.ir_range(w.data)
+        st: dict[str, Any] = {"depth": ir + HALF_DEPTH_M if np.isfinite(ir) else self.setup.z_prox,
+                              "travel": 0.0, "waited": 0.0, "k": 0, "v_c": np.zeros(3), "frames": 0,
+                              "tracked": 0, "aligned": 0}
+        tap = _DetectionTap(approach_perception(self.perception, (cam.u0, cam.v0))[HAND])
+        if self.grip_servo:
+            self._taps = {HAND: tap}  # the mission log shows what the grip's servo sees
+        tracker = _SwingTracker(self.grip_track_gains)
+        rng = np.random.default_rng([self.seed, 13, self._approach_k])
+        every = max(1, round(self.period / self.servo_dt))
+
+        def look() -> None:
+            """One hand-camera frame: the fruit nearest to where it should be, into the tracker (base frame)."""
+            self.model_arm.set_q(w.body.q)
+            pose = self.model_arm.camera_pose()
+            frame = self.hand.capture(w, w.time_s, rng)
+            st["frames"] += 1
+            z = st["depth"]
+            if tracker.ready and not tracker.fresh(w.time_s, GRIP_LOST_FRAMES * self.period):
+                tracker.reset()  # lost: acquire again near the optical axis
+            if tracker.ready:
+                xp = pose.apply_inverse(tracker.predict(w.time_s)[None])[0]
+                ref = np.array([cam.fx * xp[0] / xp[2] + cam.u0, cam.fy * xp[1] / xp[2] + cam.v0])
+            else:
+                ref = np.array([cam.u0, cam.v0])
+            best, best_d = None, GRIP_GATE_PX
+            for d in tap.detect(frame, rng):
+                if not bool(np.asarray(d.valid).reshape(-1)[0]):
+                    continue
+                uv = np.asarray(d.centroid_px, float).reshape(2)
+                dist = float(np.hypot(*(uv - ref)))
+                if np.isfinite(dist) and dist < best_d:
+                    best, best_d = uv, dist
+            if best is None:
+                return
+            x_c = np.array([(best[0] - cam.u0) / cam.fx * z, (best[1] - cam.v0) / cam.fy * z, z])
+            tracker.update(w.time_s, pose.apply(x_c[None])[0])
+            st["tracked"] += 1
 
         def rates() -> np.ndarray:
-            return self._camera_twist_rates(v)
+            vision = self.grip_servo and st["depth"] > self.grip_vision_min_depth_m
+            if vision and st["k"] % every == 0:
+                look()
+            st["k"] += 1
+            v_c = np.array([0.0, 0.0, self.grip_speed_m_s])
+            if vision and tracker.fresh(w.time_s, GRIP_LOST_FRAMES * self.period):
+                # keep the fruit on the optical axis: its own velocity plus a proportional pull (camera frame)
+                self.model_arm.set_q(w.body.q)
+                pose = self.model_arm.camera_pose()
+                R = np.asarray(pose.R, float).reshape(3, 3)
+                e = pose.apply_inverse(tracker.predict(w.time_s)[None])[0]
+                v_f = R.T @ tracker.velocity
+                lat = self.grip_servo_gain_per_s * e[:2]
+                n = float(np.hypot(*lat))
+                if n > self.grip_lateral_speed_m_s:
+                    lat *= self.grip_lateral_speed_m_s / n
+                v_c[:2] = lat
+                calm = (float(np.hypot(*e[:2])) <= self.grip_align_tol_m
+                        and float(np.hypot(*v_f[:2])) <= self.grip_swing_speed_m_s)
+                if not calm and st["waited"] < self.grip_wait_s:
+                    v_c[2] = 0.0  # off the axis (a swinging fruit): hold the depth until the servo caught it
+                    st["waited"] += self.servo_dt
+                else:
+                    st["aligned"] += 1
+            st["v_c"] = v_c
+            return self._camera_twist_rates(v_c)
 
         def done() -> bool | None:
             r = w.arm.ir_range(w.data)
-            remaining["travel"] += self.grip_speed_m_s * self.servo_dt
+            vz = float(st["v_c"][2])
+            st["travel"] += vz * self.servo_dt
             if np.isfinite(r) and r < 0.2:
-                remaining["m"] = r + HALF_DEPTH_M - ahead
+                st["depth"] = r + HALF_DEPTH_M
             else:
-                remaining["m"] -= self.grip_speed_m_s * self.servo_dt
-            if remaining["m"] <= 0.0 or remaining["travel"] > 0.25:
+                st["depth"] -= vz * self.servo_dt
+            if st["depth"] - ahead <= 0.0 or st["travel"] > 0.25:
                 return True
             return None
 
         _, t1 = self._servo(rates, done, self.grip_timeout_s)
+        self._taps = {}
+        self.grip_log.append({"t": w.time_s, "frames": st["frames"], "tracked": st["tracked"],
+                              "waited_s": st["waited"], "travel_m": st["travel"]})
         self._gripper(self.close_opening_m)
         seen: dict[str, int | None] = {"fruit": None}
         stable = {"n": 0, "last": w.arm.gripper_opening(w.data)}
