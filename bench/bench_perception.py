@@ -10,7 +10,12 @@ the median of ``repeat`` runs of ``frames`` frames:
 * ``color_detect_640_3class_ms``: citrus, ripe and unripe tomato presets together;
 * ``color_detect_640_nofit_ms``: citrus preset, boundary fit and split off (thresholding + contours + moments);
 * ``color_threshold_640_ms``: HSV conversion + one threshold + open/close + findContours alone (the floor);
-* ``color_detect_640_target_ms`` (3.0) and ``color_detect_640_within_target``; ``color_detect_640_blobs``.
+* ``color_detect_640_target_ms`` (3.0) and ``color_detect_640_within_target``; ``color_detect_640_blobs``;
+* ``color_detect_640_rendered_citrus_ms`` / ``color_detect_640_rendered_greenhouse_ms``: the evaluation's detectors
+  (:mod:`harvest_servo.runs.perception_eval`: citrus, or ripe and unripe tomato, with the leaf and stem occluders)
+  on realistic frames, MuJoCo renders of the evaluation's scenes at 640 x 480 (its camera with doubled
+  intrinsics; occlusion levels 0, 0.3 and 0.45, seed 0): the median over the scenes of each scene's median time
+  (``None`` where MuJoCo cannot render); ``..._blobs`` the detections on them.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ import numpy as np
 
 from harvest_servo.perception.color_detector import (
     CITRUS_RIPE,
+    FOLIAGE,
+    STEM,
     TOMATO_RIPE,
     TOMATO_UNRIPE,
     ColorDetector,
@@ -48,6 +55,16 @@ def synthetic_frame(width: int = 640, height: int = 480) -> np.ndarray:
     cv2.circle(img, (420, 360), 26, green, -1, cv2.LINE_AA)
     cv2.rectangle(img, (40, 400), (140, 460), leaf, -1)
     return img
+
+
+def rendered_frames(world: str, levels: tuple[float, ...] = (0.0, 0.3, 0.45)) -> list[np.ndarray]:
+    """640 x 480 RGB renders of the perception evaluation's scenes of ``world`` (seed 0 per level)."""
+    from harvest_servo.cameras.pinhole import MEHTA_CIH, PinholeCamera
+    from harvest_servo.runs.perception_eval import render_scene
+
+    c = MEHTA_CIH
+    cam = PinholeCamera(2 * c.fx, 2 * c.fy, 2 * c.u0 + 0.5, 2 * c.v0 + 0.5, 640, 480)
+    return [render_scene(world, lv, 0, cam).rgb for lv in levels]
 
 
 def _time_ms(fn: Callable[[], object], frames: int, repeat: int) -> float:
@@ -78,6 +95,18 @@ def run(frames: int = 50, repeat: int = 5) -> dict[str, Any]:
         return cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
 
     ms = _time_ms(lambda: citrus.detect(frame, rng), frames, repeat)
+    rendered: dict[str, Any] = {}
+    for world, classes in (("citrus", (CITRUS_RIPE,)), ("greenhouse", (TOMATO_RIPE, TOMATO_UNRIPE))):
+        try:
+            imgs = rendered_frames(world)
+        except Exception:  # no OpenGL context here: report no number
+            rendered[f"color_detect_640_rendered_{world}_ms"] = None
+            continue
+        det = ColorDetector(classes=classes, occluders=(FOLIAGE, STEM))
+        per = [_time_ms(lambda im=im, d=det: d.blobs(im, rng=np.random.default_rng(0)), max(1, frames // 5), repeat)
+               for im in imgs]
+        rendered[f"color_detect_640_rendered_{world}_ms"] = round(float(np.median(per)), 3)
+        rendered[f"color_detect_640_rendered_{world}_blobs"] = [len(det.blobs(im)) for im in imgs]
     return {
         "color_detect_640_ms": round(ms, 3),
         "color_detect_640_3class_ms": round(_time_ms(lambda: three.detect(frame, rng), frames, repeat), 3),
@@ -86,6 +115,7 @@ def run(frames: int = 50, repeat: int = 5) -> dict[str, Any]:
         "color_detect_640_blobs": len(three.detect(frame, rng)),
         "color_detect_640_target_ms": TARGET_MS,
         "color_detect_640_within_target": ms <= TARGET_MS,
+        **rendered,
     }
 
 

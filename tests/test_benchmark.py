@@ -63,10 +63,10 @@ def test_small_benchmark_writes_metrics(tmp_path: Path, small: None) -> None:
             assert k in r
             v = r[k]
             assert v is None or isinstance(v, str) or math.isfinite(v)
-        applies = (r["controller"] == "ours") == (r["scenario"] == "still")
+        applies = r["controller"] == "dual_camera_ibvs" or r["scenario"] == "still"
         assert (r["trials"] == 2) == applies and (r["not_applicable"] is None) == applies
     assert (tmp_path / "b" / "report.md").read_text().count("n/a") >= 2
-    assert res.n_run == 4
+    assert res.n_run == 6
     # same seeds -> identical metrics; a resume runs nothing
     again = rb.run_benchmark(plan, tmp_path / "c", plots=False)
     assert again.metrics["results"] == res.metrics["results"]

@@ -7,8 +7,12 @@ gammas bounding the scenario's sway, :func:`~harvest_servo.experiments.mehta2016
 :mod:`harvest_servo.runs.benchmark`), ``nonrobust`` (gamma = 0), the classic fruit baselines
 (:mod:`harvest_servo.control.fruit_ibvs` with the current, desired and mean interaction matrix at ``lambda = 1.5``
 1/s and with ViSP's adaptive gain ``(3, 1, 5)``; :mod:`harvest_servo.control.fruit_pbvs` at ``lambda = 1.5`` 1/s;
-our choice of gain: a 1.5 m approach in about 3 s, no overshoot behind a 100 ms latency). Tomato world (SCARA
-position setpoints, one harvest event): ``dual_camera_ibvs`` (Wang et al. (1)-(3)).
+our choice of gain: a 1.5 m approach in about 3 s, no overshoot behind a 100 ms latency), and ``dual_camera_ibvs``,
+Wang et al.'s discrete dual-camera IBVS (1)-(10) on the free flyer
+(:mod:`harvest_servo.control.dual_camera_citrus`: the fixed-camera estimate's setpoint, one (4)-(7) step per settled
+hand-camera capture, the approach along the optical axis; Wang's gain 0.2 and 10 iterations, moves at ours' approach
+speed bound). Tomato world (SCARA position setpoints, one harvest event): ``dual_camera_ibvs`` (Wang et al.
+(1)-(10), :mod:`harvest_servo.control.tomato_event`).
 """
 
 from __future__ import annotations
@@ -19,20 +23,19 @@ from typing import Any
 from harvest_servo.benchmark.scenarios import BenchWorld
 from harvest_servo.errors import require_option
 
-#: The seed papers' controllers ours is compared with in the field-case claim.
-SEED_CONTROLLERS = ("robust_paper", "robust_bounding", "nonrobust")
+#: The seed papers' controllers ours is compared with in the field-case claim (Mehta 2016's and Wang et al.'s).
+SEED_CONTROLLERS = ("robust_paper", "robust_bounding", "nonrobust", "dual_camera_ibvs")
 OURS = "ours"
 
 _CITRUS_ONLY = ("a camera-twist law of the citrus world; the tomato world's SCARA takes one position setpoint per "
                 "capture (Wang's event), and no twist adapter exists there")
-_TOMATO_ONLY = ("Wang's discrete dual-camera law (one SCARA position step per capture) runs on the tomato world; no "
-                "free-flyer adapter for the citrus world exists yet")
 
 
 @dataclass(frozen=True)
 class BenchController:
-    """One controller: ``name``, a ``label`` for the report, the ``worlds`` it runs in, the ``overrides`` per world
-    (key path -> value) and the reason it is not applicable elsewhere."""
+    """One controller: ``name``, a ``label`` for the report, the ``worlds`` it runs in, the ``overrides`` (key path
+    -> value; ``world_overrides`` replaces them in the worlds it names) and the reason it is not applicable
+    elsewhere."""
 
     name: str
     label: str
@@ -40,9 +43,14 @@ class BenchController:
     overrides: tuple[tuple[str, Any], ...]
     not_applicable: str
     bounding_gammas: bool = False
+    world_overrides: tuple[tuple[BenchWorld, tuple[tuple[str, Any], ...]], ...] = ()
 
     def applies(self, world: BenchWorld) -> bool:
         return world in self.worlds
+
+    def overrides_for(self, world: BenchWorld) -> tuple[tuple[str, Any], ...]:
+        """The overrides in ``world`` (key path -> value)."""
+        return dict(self.world_overrides).get(world, self.overrides)
 
 
 def _ibvs(name: str, label: str, interaction: str = "current", adaptive: list[float] | None = None
@@ -68,8 +76,9 @@ _LIST = (
     _ibvs("ibvs_adaptive", "IBVS, current L, adaptive gain", adaptive=[3.0, 1.0, 5.0]),
     BenchController("pbvs", "PBVS", (BenchWorld.CITRUS,),
                     (("controller.kind", "fruit_pbvs"), ("controller.ibvs.lambda_", 1.5)), _CITRUS_ONLY),
-    BenchController("dual_camera_ibvs", "Wang dual-camera IBVS", (BenchWorld.TOMATO,),
-                    (("controller.kind", "dual_camera_ibvs"),), _TOMATO_ONLY),
+    BenchController("dual_camera_ibvs", "Wang dual-camera IBVS", (BenchWorld.CITRUS, BenchWorld.TOMATO),
+                    (("controller.kind", "dual_camera_ibvs"),), "",
+                    world_overrides=((BenchWorld.CITRUS, (("controller.kind", "dual_camera_citrus"),)),)),
 )
 
 BENCH_CONTROLLERS: dict[str, BenchController] = {c.name: c for c in _LIST}

@@ -7,7 +7,8 @@ EIH camera to the gripper; Section 4); Mehta 2016 assumes the hand camera's pose
 
 **Inputs.** ``flange_in_base[i] = base_T_flange`` (the arm's forward kinematics: ``x_base = R x_flange + t``, m;
 OpenCV's ``gripper2base``) and ``target_in_camera[i] = camera_T_target`` (from :func:`target_poses`:
-``solvePnP`` of the board corners; OpenCV's ``target2cam``), one pair per image.
+``solvePnP`` of the board corners, for a ChArUco board of the detected ids' corners; OpenCV's ``target2cam``), one
+pair per image.
 
 **Modes** (:class:`HandEyeMode`):
 
@@ -31,13 +32,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import cv2
 import numpy as np
 
-from harvest_servo.calibration.board import Chessboard
+from harvest_servo.calibration.board import CharucoBoard, Chessboard
 from harvest_servo.calibration.errors import CalibrationDataError
-from harvest_servo.calibration.intrinsics import pose_from_rt
+from harvest_servo.calibration.intrinsics import pose_from_rt, view_points
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import InvalidParameterError
 from harvest_servo.geometry.se3 import SE3
@@ -100,18 +102,20 @@ class HandEyeResult:
     target_spread_mm: float
 
 
-def target_poses(corners: Sequence[np.ndarray | None], board: Chessboard,
+def target_poses(corners: Sequence[Any], board: Chessboard | CharucoBoard,
                  camera: PinholeCamera) -> list[SE3 | None]:
     """``camera_T_target`` per image by ``solvePnP`` (IPPE for the plane, then Levenberg-Marquardt refinement) of
-    the detected corners (``None`` where the board was not found)."""
+    the detected corners (``None`` where the board was not found): a chessboard's ``(n_corners, 2)`` arrays or a
+    ChArUco board's :class:`~harvest_servo.calibration.charuco.CharucoDetection` (the object points of its ids;
+    ``None`` for a view with fewer than 4 corners or all on one line)."""
     K, dist, _ = camera.to_opencv()
-    obj = board.object_points()
     out: list[SE3 | None] = []
-    for c in corners:
-        if c is None:
+    for k, c in enumerate(corners):
+        v = view_points(c, board, k)
+        if v is None:
             out.append(None)
             continue
-        img = np.asarray(c, float).reshape(-1, 1, 2)
+        obj, img = np.asarray(v[0], float), np.asarray(v[1], float).reshape(-1, 1, 2)
         ok, rvec, tvec = cv2.solvePnP(obj, img, K, dist, flags=cv2.SOLVEPNP_IPPE)
         if not ok:
             out.append(None)

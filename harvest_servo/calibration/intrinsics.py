@@ -1,4 +1,4 @@
-"""Camera intrinsics from chessboard images: corner detection and Zhang's method (OpenCV's ``calibrateCamera``).
+"""Camera intrinsics from chessboard or ChArUco images: corner detection and Zhang's method (``calibrateCamera``).
 
 The model is the project's one camera model, :class:`~harvest_servo.cameras.pinhole.PinholeCamera`: pinhole
 ``K`` (Mehta 2016 eq. (4), the matrix ``A``; Wang et al.'s camera model of their eq. (1)) and OpenCV plumb-bob
@@ -9,6 +9,8 @@ renderer's and :class:`PinholeCamera`'s too), ``u`` right, ``v`` down.
   detector: sub-pixel corners without ``cornerSubPix``), else the classic ``cv2.findChessboardCorners`` +
   ``cv2.cornerSubPix``; the corners are put into the board's canonical order
   (:mod:`harvest_servo.calibration.board`, *Orientation*).
+* ChArUco boards: :func:`~harvest_servo.calibration.charuco.detect_charuco` (corners with ids; a partial view is
+  used with the corners it has).
 * :func:`calibrate_intrinsics`: ``cv2.calibrateCameraExtended`` on the images where the board was found; returns
   the camera, the overall RMS reprojection error (px, over all corners), the per-image RMS (px), OpenCV's standard
   deviations of ``fx, fy, cx, cy`` (px) and each board pose ``camera_T_board`` (``x_camera = R x_board + t``, m).
@@ -22,15 +24,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from harvest_servo.calibration.board import Chessboard
+from harvest_servo.calibration.board import CharucoBoard, Chessboard
 from harvest_servo.calibration.errors import CalibrationDataError
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError
 from harvest_servo.geometry.se3 import SE3
+
+if TYPE_CHECKING:
+    from harvest_servo.calibration.charuco import CharucoDetection
 
 #: Zhang's method needs at least 3 views of a plane; 4 leaves one to spare against a bad detection.
 MIN_INTRINSICS_IMAGES = 4
@@ -100,7 +106,8 @@ class IntrinsicsResult:
 
     ``rms_px``: overall RMS reprojection error over all corners (px); ``per_image_rms_px``: per used image;
     ``used``: indices (into the inputs) of the images used; ``n_images``: inputs given; ``std_px``: OpenCV's
-    standard deviations of ``(fx, fy, cx, cy)`` (px); ``board_in_camera``: ``camera_T_board`` per used image."""
+    standard deviations of ``(fx, fy, cx, cy)`` (px); ``board_in_camera``: ``camera_T_board`` per used image;
+    ``points_per_image``: corners used per used image (a ChArUco view may have fewer than the board's)."""
 
     camera: PinholeCamera
     rms_px: float
@@ -109,6 +116,7 @@ class IntrinsicsResult:
     n_images: int
     std_px: tuple[float, float, float, float]
     board_in_camera: tuple[SE3, ...]
+    points_per_image: tuple[int, ...] = ()
 
 
 def pose_from_rt(rvec: np.ndarray, tvec: np.ndarray) -> SE3:
@@ -127,38 +135,61 @@ def reprojection_rms_px(object_points: np.ndarray, image_points: np.ndarray, pos
     return float(np.sqrt(np.mean(np.sum(d * d, -1))))
 
 
-def calibrate_intrinsics(corners: Sequence[np.ndarray | None], board: Chessboard, image_size: tuple[int, int], *,
-                         fix_k3: bool = True, min_images: int = MIN_INTRINSICS_IMAGES) -> IntrinsicsResult:
+def view_points(c: np.ndarray | CharucoDetection | None, board: Chessboard | CharucoBoard, index: int = 0
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(object (n, 3) m, image (n, 2) px)`` of one view, or ``None`` when it is unusable (not found; a ChArUco
+    view with fewer than 4 corners or all on one line). A chessboard view must have every corner."""
+    if c is None:
+        return None
+    if isinstance(board, CharucoBoard):
+        from harvest_servo.calibration.charuco import CharucoDetection, correspondences, non_degenerate
+
+        if not isinstance(c, CharucoDetection):
+            raise InvalidMeasurementError(f"corners[{index}] must be a CharucoDetection (detect_charuco) for a "
+                                          f"ChArUco board; got {type(c).__name__}")
+        obj, img = correspondences(board, c)
+        if obj.shape[0] < 4 or not non_degenerate(obj):
+            return None
+        return obj, img
+    a = np.asarray(c)
+    if a.shape != (board.n_corners, 2):
+        raise InvalidMeasurementError(f"corners[{index}] has shape {a.shape}; expected ({board.n_corners}, 2)")
+    return board.object_points(), np.asarray(a, float)
+
+
+def calibrate_intrinsics(corners: Sequence[np.ndarray | CharucoDetection | None], board: Chessboard | CharucoBoard,
+                         image_size: tuple[int, int], *, fix_k3: bool = True,
+                         min_images: int = MIN_INTRINSICS_IMAGES) -> IntrinsicsResult:
     """Zhang's calibration from per-image corners (``None``: the board was not found in that image) of ``board``
-    in images of ``image_size = (width, height)`` px. Raises :class:`CalibrationDataError` with fewer than
-    ``min_images`` usable images."""
+    in images of ``image_size = (width, height)`` px: ``(n_corners, 2)`` arrays for a :class:`Chessboard`,
+    :class:`~harvest_servo.calibration.charuco.CharucoDetection` for a :class:`CharucoBoard` (each view with the
+    corners it has). Raises :class:`CalibrationDataError` with fewer than ``min_images`` usable images."""
     w, h = (int(x) for x in image_size)
     if w < 2 or h < 2:
         raise InvalidParameterError(f"image_size = {image_size} must be at least 2 x 2 px")
-    used = [i for i, c in enumerate(corners) if c is not None]
+    views = [view_points(c, board, i) for i, c in enumerate(corners)]
+    used = [i for i, v in enumerate(views) if v is not None]
     if len(used) < max(3, int(min_images)):
+        what = (f"the {board.cols}x{board.rows} chessboard (inner corners)" if isinstance(board, Chessboard)
+                else f"the {board.label}")
         raise CalibrationDataError(
             "images", len(used), len(corners), max(3, int(min_images)),
-            f"the {board.cols}x{board.rows} chessboard (inner corners) was found in {len(used)} of {len(corners)} "
-            "images; check the board size and give more images that show the whole board")
-    obj = board.object_points().astype(np.float32)
-    objs = [obj] * len(used)
-    imgs = [np.asarray(corners[i], np.float32).reshape(-1, 1, 2) for i in used]
-    for i in used:
-        c = np.asarray(corners[i])
-        if c.shape != (board.n_corners, 2):
-            raise InvalidMeasurementError(f"corners[{i}] has shape {c.shape}; expected ({board.n_corners}, 2)")
+            f"{what} was found in {len(used)} of {len(corners)} images; check the board size and give more "
+            "images that show the board")
+    objs = [np.asarray(views[i][0], np.float32) for i in used]  # type: ignore[index]
+    imgs = [np.asarray(views[i][1], np.float32).reshape(-1, 1, 2) for i in used]  # type: ignore[index]
     flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12)
     rms, K, dist, rvecs, tvecs, std_in, _, _ = cv2.calibrateCameraExtended(objs, imgs, (w, h), None, None,
                                                                           flags=flags, criteria=crit)
     camera = PinholeCamera.from_opencv(K, np.asarray(dist).ravel()[:5], (w, h))
     poses = tuple(pose_from_rt(r, t) for r, t in zip(rvecs, tvecs, strict=True))
-    per = tuple(reprojection_rms_px(obj, im, p, camera) for im, p in zip(imgs, poses, strict=True))
+    per = tuple(reprojection_rms_px(o, im, p, camera) for o, im, p in zip(objs, imgs, poses, strict=True))
     s = np.asarray(std_in, float).ravel()
     std = (float(s[0]), float(s[1]), float(s[2]), float(s[3])) if s.size >= 4 else (0.0, 0.0, 0.0, 0.0)
-    return IntrinsicsResult(camera, float(rms), per, tuple(used), len(corners), std, poses)
+    return IntrinsicsResult(camera, float(rms), per, tuple(used), len(corners), std, poses,
+                            tuple(int(o.shape[0]) for o in objs))
 
 
 __all__ = ["MIN_INTRINSICS_IMAGES", "IntrinsicsResult", "calibrate_intrinsics", "canonical_order",
-           "detect_chessboard", "pose_from_rt", "reprojection_rms_px", "to_gray"]
+           "detect_chessboard", "pose_from_rt", "reprojection_rms_px", "to_gray", "view_points"]

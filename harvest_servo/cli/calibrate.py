@@ -1,7 +1,9 @@
 """``harvest-servo calibrate intrinsics | hand-eye | render-demo``: calibrate a real robot's cameras.
 
 * ``calibrate intrinsics --images DIR_OR_GLOB --board 9x6 --square-mm 25 --out camera.yaml [--rate-hz 30]
-  [--free-k3]``: chessboard corners in every image, ``cv2.calibrateCamera``
+  [--free-k3]``, or with a ChArUco board ``--board charuco:7x5 --square-mm 30 --marker-mm 18 [--dictionary
+  4x4_50]`` (squares, not inner corners; a partly occluded or cropped board is used with the corners it shows):
+  the board's corners in every image, ``cv2.calibrateCamera``
   (:mod:`harvest_servo.calibration.intrinsics`); writes the configuration's camera section (``cameras.<name>`` of
   a run configuration: intrinsics, distortion, identity extrinsics) with the residuals as comments, and
   ``camera.residuals.json`` (overall and per-image RMS reprojection error, px).
@@ -10,7 +12,8 @@
   image (``solvePnP``), then ``A X = X B`` (:mod:`harvest_servo.calibration.hand_eye`); writes the camera section
   with its extrinsics (``frame: end_effector`` for eye-in-hand, ``base`` for eye-to-hand; rotation rows and
   translation in mm) and ``extrinsics.residuals.json`` (the residuals of every method, the chosen one first).
-* ``calibrate render-demo --out DIR [--images 15] [--seed 0]``: a seeded set rendered in MuJoCo with a known
+* ``calibrate render-demo --out DIR [--images 15] [--seed 0] [--board charuco:7x5 --square-mm 30 --marker-mm 18]``:
+  a seeded set (the 9x6 chessboard of 20 mm squares by default) rendered in MuJoCo with a known
   ground truth (``DIR/intrinsics/``, ``DIR/eye_in_hand/``, ``DIR/eye_to_hand/``: images + ``poses.yaml``;
   ``DIR/ground_truth.json``; ``DIR/README.md`` with the commands that calibrate it).
 
@@ -65,10 +68,36 @@ def _read_image(path: Path, flag: str) -> np.ndarray:
 def _board(ns: argparse.Namespace) -> Any:
     from harvest_servo.calibration.board import parse_board
 
+    charuco = str(ns.board).strip().lower().startswith("charuco:")
+    if charuco and getattr(ns, "marker_mm", None) is None:
+        raise CliInputError(f"argument --marker-mm: required with --board {ns.board} (the ArUco marker's side, "
+                            f"less than --square-mm {ns.square_mm:g})")
+    if charuco and ns.marker_mm >= ns.square_mm:
+        raise CliInputError(f"argument --marker-mm: {ns.marker_mm:g} must be less than --square-mm {ns.square_mm:g}")
     try:
-        return parse_board(ns.board, ns.square_mm)
+        return parse_board(ns.board, ns.square_mm, getattr(ns, "marker_mm", None), getattr(ns, "dictionary", "4x4_50"))
     except InvalidParameterError as exc:
         raise CliInputError(f"argument --board: {exc}") from None
+
+
+def _board_json(board: Any) -> dict[str, Any]:
+    from harvest_servo.calibration.board import CharucoBoard
+
+    if isinstance(board, CharucoBoard):
+        return {"type": "charuco", "squares_x": board.squares_x, "squares_y": board.squares_y,
+                "square_mm": _r(board.square_size_m * 1000, 4), "marker_mm": _r(board.marker_size_m * 1000, 4),
+                "dictionary": board.dictionary.value}
+    return {"type": "chessboard", "cols": board.cols, "rows": board.rows,
+            "square_mm": _r(board.square_size_m * 1000, 4)}
+
+
+def _board_flags(board: Any) -> str:
+    from harvest_servo.calibration.board import CharucoBoard
+
+    if isinstance(board, CharucoBoard):
+        return (f"--board charuco:{board.squares_x}x{board.squares_y} --square-mm {board.square_size_m * 1000:g} "
+                f"--marker-mm {board.marker_size_m * 1000:g} --dictionary {board.dictionary.value}")
+    return f"--board {board.cols}x{board.rows} --square-mm {board.square_size_m * 1000:g}"
 
 
 def _out_file(text: str) -> Path:
@@ -168,7 +197,7 @@ def require(ns: argparse.Namespace, *flags: str) -> None:
 
 
 def _detect_all(files: list[Path], board: Any) -> tuple[list[Any], tuple[int, int]]:
-    from harvest_servo.calibration.intrinsics import detect_chessboard
+    from harvest_servo.calibration.charuco import detect_board
 
     corners, size = [], None
     for f in files:
@@ -179,14 +208,13 @@ def _detect_all(files: list[Path], board: Any) -> tuple[list[Any], tuple[int, in
         elif s != size:
             raise CliInputError(f"argument --images: {f.name} is {s[0]}x{s[1]} px, the first image "
                                 f"{size[0]}x{size[1]} px; every image must come from one camera at one size")
-        corners.append(detect_chessboard(img, board))
+        corners.append(detect_board(img, board))
     assert size is not None
     return corners, size
 
 
 def _board_error(exc: Exception, board: Any) -> CliInputError:
-    return CliInputError(f"argument --board: {exc} (the board is {board.cols}x{board.rows} inner corners, "
-                         f"{board.square_size_m * 1000:g} mm squares)")
+    return CliInputError(f"argument --board: {exc} (the board is a {board.label})")
 
 
 def _intrinsics(ns: argparse.Namespace) -> int:
@@ -204,16 +232,16 @@ def _intrinsics(ns: argparse.Namespace) -> int:
     cam = res.camera
     per = {files[i].name: _r(e, 4) for i, e in zip(res.used, res.per_image_rms_px, strict=True)}
     missing = [files[i].name for i in range(len(files)) if i not in res.used]
-    residuals = {"kind": "intrinsics", "board": {"cols": board.cols, "rows": board.rows,
-                                                 "square_mm": _r(board.square_size_m * 1000, 4)},
-                 "images": len(files), "used": len(res.used), "board_not_found": missing,
-                 "rms_px": _finite(res.rms_px), "per_image_rms_px": per,
+    npts = {files[i].name: n for i, n in zip(res.used, res.points_per_image, strict=True)}
+    residuals = {"kind": "intrinsics", "board": _board_json(board), "images": len(files), "used": len(res.used),
+                 "board_not_found": missing,
+                 "rms_px": _finite(res.rms_px), "per_image_rms_px": per, "corners_per_image": npts,
                  "std_px": dict(zip(("fx", "fy", "cx", "cy"), (_finite(s) for s in res.std_px), strict=True)),
                  "fix_k3": not ns.free_k3}
     section = camera_section_dict(cam, rate_hz=ns.rate_hz)
     worst = max(per.items(), key=lambda kv: kv[1])
-    comments = [f"harvest-servo calibrate intrinsics: board {board.cols}x{board.rows}, "
-                f"{board.square_size_m * 1000:g} mm squares, found in {len(res.used)} of {len(files)} images",
+    comments = [f"harvest-servo calibrate intrinsics: {board.label}, found in {len(res.used)} of {len(files)} "
+                f"images ({sum(res.points_per_image)} corners)",
                 f"RMS reprojection error {res.rms_px:.4f} px (worst image {worst[0]}: {worst[1]:.4f} px); "
                 f"std fx {res.std_px[0]:.3f} fy {res.std_px[1]:.3f} cx {res.std_px[2]:.3f} cy {res.std_px[3]:.3f} px",
                 f"residuals per image: {_sidecar(ns.out).name}; use as cameras.<name> of a run configuration"]
@@ -295,7 +323,8 @@ def _hand_eye(ns: argparse.Namespace) -> int:
                 target: {"rotation": [[_r(x, 9) for x in row] for row in r.target.R],
                          "translation_mm": [_r(1000 * x, 4) for x in r.target.t]}}
 
-    residuals = {"kind": "hand-eye", "mode": mode.value, "method": chosen.value, "images": len(files),
+    residuals = {"kind": "hand-eye", "mode": mode.value, "method": chosen.value, "board": _board_json(board),
+                 "images": len(files),
                  "used": res.n_poses, "pairs": res.n_pairs,
                  "board_not_found": [f.name for f, c in zip(files, C, strict=True) if c is None],
                  "methods": {m.value: rec(r) for m, r in results.items()}}
@@ -322,14 +351,32 @@ def _render_demo(ns: argparse.Namespace) -> int:
 
     from harvest_servo.calibration.hand_eye import HandEyeMode
     from harvest_servo.calibration.pose_file import poses_yaml
-    from harvest_servo.worlds.mj.calibration_scene import render_hand_eye_set, render_intrinsics_set
+    from harvest_servo.worlds.mj.calibration_scene import (
+        DEMO_BOARD,
+        DEMO_CHARUCO,
+        render_hand_eye_set,
+        render_intrinsics_set,
+    )
 
+    if ns.board is None:
+        board = DEMO_BOARD
+    else:
+        charuco = str(ns.board).strip().lower().startswith("charuco:")
+        demo = DEMO_CHARUCO if charuco else DEMO_BOARD
+        if ns.square_mm is None:
+            ns.square_mm = demo.square_size_m * 1000
+        if charuco and ns.marker_mm is None:
+            ns.marker_mm = 0.6 * ns.square_mm
+        board = _board(ns)
     n, seed = int(ns.images), int(ns.seed)
     with staged_output("--out", ns.out) as tmp:
         rng = np.random.default_rng(seed)
-        sets = {"intrinsics": render_intrinsics_set(n, rng),
-                "eye_in_hand": render_hand_eye_set(HandEyeMode.EYE_IN_HAND, n, rng),
-                "eye_to_hand": render_hand_eye_set(HandEyeMode.EYE_TO_HAND, n, rng)}
+        try:
+            sets = {"intrinsics": render_intrinsics_set(n, rng, board=board),
+                    "eye_in_hand": render_hand_eye_set(HandEyeMode.EYE_IN_HAND, n, rng, board=board),
+                    "eye_to_hand": render_hand_eye_set(HandEyeMode.EYE_TO_HAND, n, rng, board=board)}
+        except InvalidParameterError as exc:  # the board does not fit the demo camera's image
+            raise CliInputError(f"argument --board: {exc}") from None
         truth: dict[str, Any] = {"seed": seed, "images_per_set": n}
         for key, s in sets.items():
             d = tmp / key
@@ -347,12 +394,12 @@ def _render_demo(ns: argparse.Namespace) -> int:
         cam, b = s0.camera, s0.board
         truth["camera"] = {"fx": cam.fx, "fy": cam.fy, "cx": cam.u0, "cy": cam.v0, "width": cam.width,
                            "height": cam.height}
-        truth["board"] = {"cols": b.cols, "rows": b.rows, "square_mm": _r(b.square_size_m * 1000, 6)}
+        truth["board"] = _board_json(b)
         (tmp / "camera_truth.yaml").write_text(section_yaml(camera_section_dict(cam), ["the rendering camera (truth)"]))
         text = json.dumps(truth, indent=2, allow_nan=False) + "\n"
         (tmp / "ground_truth.json").write_text(text)
         (tmp / "metrics.json").write_text(text)
-        bd = f"--board {b.cols}x{b.rows} --square-mm {b.square_size_m * 1000:g}"
+        bd = _board_flags(b)
         (tmp / "README.md").write_text(
             f"# Rendered calibration set (seed {seed}, {n} images per set)\n\n"
             "Ground truth in `ground_truth.json` (poses `x_parent = R x_child + t`, m). Try:\n\n```sh\n"
@@ -368,13 +415,26 @@ def _render_demo(ns: argparse.Namespace) -> int:
 def _common(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--images", metavar="DIR_OR_GLOB",
                    help="required: a directory of images (PNG, JPEG, ...) or a glob pattern such as 'calib/*.png'")
-    p.add_argument("--board", default="9x6", metavar="COLSxROWS",
-                   help="the chessboard's inner corners (not squares), e.g. 9x6 for a board of 10 x 7 squares")
-    add_number(p, "--square-mm", lo=0.0, hi=1000.0, lo_open=True, default=25.0, unit="mm",
-               help="the side of one square")
+    _board_args(p, default_board="9x6", default_square_mm=25.0)
     p.add_argument("--out", type=_out_file, metavar="FILE.yaml", help=f"required: {out_help}")
     add_number(p, "--rate-hz", lo=0.0, hi=1e5, lo_open=True, default=30.0, unit="Hz",
                help="the camera's frame rate written into the section")
+
+
+#: ``ArucoDictionary`` values (tests/test_charuco.py checks them against the enum)
+DICTIONARIES = tuple(f"{b}x{b}_{n}" for b in (4, 5, 6, 7) for n in (50, 100, 250, 1000))
+
+
+def _board_args(p: argparse.ArgumentParser, *, default_board: str | None, default_square_mm: float | None) -> None:
+    p.add_argument("--board", default=default_board, metavar="COLSxROWS|charuco:SXxSY",
+                   help="a chessboard's inner corners (not squares), e.g. 9x6 for a board of 10 x 7 squares; or a "
+                        "ChArUco board's squares, e.g. charuco:7x5 (needs --marker-mm)")
+    add_number(p, "--square-mm", lo=0.0, hi=1000.0, lo_open=True, default=default_square_mm, unit="mm",
+               help="the side of one square")
+    add_number(p, "--marker-mm", lo=0.0, hi=1000.0, lo_open=True, default=None, unit="mm",
+               help="ChArUco only: the side of one ArUco marker (less than --square-mm)")
+    p.add_argument("--dictionary", default="4x4_50", choices=DICTIONARIES,
+                   help="ChArUco only: the ArUco dictionary the markers come from (OpenCV's DICT_4X4_50, ...)")
 
 
 #: ``HandEyeMode`` / ``HandEyeMethod`` values (spelled out so that building the parser does not import OpenCV;
@@ -409,9 +469,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_out(d, what="rendered images, poses files and ground truth")
     add_number(d, "--images", lo=4, hi=200, integer=True, default=15, help="images per set")
     add_seed(d)
+    _board_args(d, default_board=None, default_square_mm=None)
     d.set_defaults(func=_render_demo)
     return p
 
 
-__all__ = ["METHODS", "MODES", "add_parser", "camera_from_file", "camera_section_dict", "image_files", "require",
-           "section_yaml"]
+__all__ = ["DICTIONARIES", "METHODS", "MODES", "add_parser", "camera_from_file", "camera_section_dict", "image_files",
+           "require", "section_yaml"]

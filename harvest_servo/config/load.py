@@ -398,7 +398,8 @@ def consistency_problems(cfg: RunConfig) -> list[tuple[str, str]]:
         if not _multiple(cam.rate_hz, phys):
             problems.append((f"cameras.{name}.rate_hz", f"the camera period 1/{_bound(cam.rate_hz)} s must be an "
                                                         f"integer multiple of the physics step 1/{_bound(phys)} s"))
-    if cfg.controller.kind in ("robust_citrus", "nonrobust_citrus", "predictive_robust", "fruit_ibvs", "fruit_pbvs"):
+    if cfg.controller.kind in ("robust_citrus", "nonrobust_citrus", "predictive_robust", "fruit_ibvs", "fruit_pbvs",
+                               "dual_camera_citrus"):
         z_d = cfg.controller.switching.z_d_mm / 1000.0
         lo, hi = cfg.estimator.depth_range_m
         z_inf = z_d / cfg.controller.gains.alpha

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator, mode
 WorldKind = Literal["citrus_kinematic", "tomato_kinematic", "visp_free_camera"]
 RobotKind = Literal["free_flyer", "panda", "scara"]
 ControllerKind = Literal["robust_citrus", "nonrobust_citrus", "dual_camera_ibvs", "classic_ibvs", "pbvs",
-                         "predictive_robust", "fruit_ibvs", "fruit_pbvs"]
+                         "predictive_robust", "fruit_ibvs", "fruit_pbvs", "dual_camera_citrus"]
 FixedCameraSource = Literal["seed_bias", "fixed_camera"]
 PoseFrame = Literal["base", "end_effector"]
 Interaction = Literal["current", "desired", "mean"]

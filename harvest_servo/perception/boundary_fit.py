@@ -70,12 +70,47 @@ def _circle_lsq(p: np.ndarray) -> tuple[np.ndarray, float]:
     """Algebraic (Kasa) least-squares circle: ``x^2 + y^2 + D x + E y + F = 0``."""
     mu = p.mean(0)
     q = p - mu
-    A = np.column_stack([q, np.ones(len(q))])
-    b = -(q**2).sum(1)
+    A = np.empty((len(q), 3))
+    A[:, :2] = q
+    A[:, 2] = 1.0
+    b = -(q[:, 0] ** 2 + q[:, 1] ** 2)
     sol = np.linalg.lstsq(A, b, rcond=None)[0]
     c = -0.5 * sol[:2]
     r2 = float(c @ c - sol[2])
     return c + mu, float(np.sqrt(max(r2, 0.0)))
+
+
+#: Relative bound (with margin) on the rounding of ``sqrt(dx^2 + dy^2)`` against ``np.hypot`` and of the residual.
+_SQRT_EPS = 16.0 * float(np.finfo(float).eps)
+
+
+def _near_circle(px: np.ndarray, py: np.ndarray, cx: np.ndarray | float, cy: np.ndarray | float,
+                 r: np.ndarray | float, tol: float) -> np.ndarray:
+    """``|hypot(px - cx, py - cy) - r| < tol``: ``(N,)`` for one circle (scalars ``cx, cy, r``), ``(M, N)`` for
+    ``M`` circles (1-D ``cx, cy, r``) and the points ``px, py (N,)``. The distances are ``sqrt(dx^2 + dy^2)``
+    (``cv2.magnitude``, several times faster than ``np.hypot``); the few entries within rounding of the threshold
+    are recomputed with ``np.hypot``, so the result is exactly the ``np.hypot`` one."""
+    many = np.ndim(cx) > 0
+    if many:
+        cx, cy, r = np.asarray(cx, float), np.asarray(cy, float), np.asarray(r, float)
+        dx, dy, rr = np.subtract.outer(cx, px), np.subtract.outer(cy, py), r[:, None]
+    else:
+        dx, dy, rr = px - cx, py - cy, r
+    if dx.size == 0:
+        return np.zeros(dx.shape, bool)
+    d = cv2.magnitude(dx, dy).reshape(dx.shape)
+    e = np.abs(d - rr)
+    e -= tol
+    out = e < 0.0
+    band = _SQRT_EPS * (float(d.max()) + float(np.max(np.abs(r))) + tol)
+    amb = np.abs(e) <= band if np.isfinite(band) else np.ones(e.shape, bool)
+    if amb.any():
+        if many:
+            i, j = np.nonzero(amb)
+            out[i, j] = np.abs(np.hypot(px[j] - cx[i], py[j] - cy[i]) - r[i]) < tol
+        else:
+            out[amb] = np.abs(np.hypot(px[amb] - cx, py[amb] - cy) - r) < tol
+    return out
 
 
 def fit_circle_ransac(points: object, rng: np.random.Generator, *, iterations: int = 100, tol_px: float = 1.5,
@@ -90,26 +125,29 @@ def fit_circle_ransac(points: object, rng: np.random.Generator, *, iterations: i
     n = len(p)
     # 3-point samples (with replacement across draws; a repeated point makes a degenerate sample, rejected below)
     idx = rng.integers(0, n, size=(int(iterations), 3)) if n > 3 else np.arange(3)[None]
-    a, b, c = p[idx[:, 0]], p[idx[:, 1]], p[idx[:, 2]]
-    d = 2.0 * (a[:, 0] * (b[:, 1] - c[:, 1]) + b[:, 0] * (c[:, 1] - a[:, 1]) + c[:, 0] * (a[:, 1] - b[:, 1]))
+    s = p[idx]  # (iterations, 3, 2)
+    ax, bx, cx = s[:, 0, 0], s[:, 1, 0], s[:, 2, 0]
+    ay, by, cy = s[:, 0, 1], s[:, 1, 1], s[:, 2, 1]
+    d = 2.0 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
     ok = np.abs(d) > 1e-9
     d = np.where(ok, d, 1.0)
-    sa, sb, sc = (a**2).sum(1), (b**2).sum(1), (c**2).sum(1)
-    ux = (sa * (b[:, 1] - c[:, 1]) + sb * (c[:, 1] - a[:, 1]) + sc * (a[:, 1] - b[:, 1])) / d
-    uy = (sa * (c[:, 0] - b[:, 0]) + sb * (a[:, 0] - c[:, 0]) + sc * (b[:, 0] - a[:, 0])) / d
-    rad = np.hypot(a[:, 0] - ux, a[:, 1] - uy)
+    sa, sb, sc = ax**2 + ay**2, bx**2 + by**2, cx**2 + cy**2
+    ux = (sa * (by - cy) + sb * (cy - ay) + sc * (ay - by)) / d
+    uy = (sa * (cx - bx) + sb * (ax - cx) + sc * (bx - ax)) / d
+    rad = np.hypot(ax - ux, ay - uy)
     # score the hypotheses on at most _SCORE_POINTS points (every k-th along the contour), refine on all
     q = p[:: max(1, -(-n // _SCORE_POINTS))]
-    res = np.abs(np.hypot(q[None, :, 0] - ux[:, None], q[None, :, 1] - uy[:, None]) - rad[:, None])
-    score = np.where(ok, (res < tol_px).sum(1), -1)
+    score = np.count_nonzero(_near_circle(q[:, 0], q[:, 1], ux, uy, rad, tol_px), axis=1)
+    score[~ok] = -1
     best = int(np.argmax(score))
-    inl = np.abs(np.hypot(p[:, 0] - ux[best], p[:, 1] - uy[best]) - rad[best]) < tol_px
-    if inl.sum() < 3:
+    px, py = p[:, 0], p[:, 1]
+    inl = _near_circle(px, py, float(ux[best]), float(uy[best]), float(rad[best]), tol_px)
+    if np.count_nonzero(inl) < 3:
         centre, r = _circle_lsq(p)
     else:
         centre, r = _circle_lsq(p[inl])
-        inl = np.abs(np.hypot(p[:, 0] - centre[0], p[:, 1] - centre[1]) - r) < tol_px
-    return CircleFit(centre, r, float(inl.mean()), inl)
+        inl = _near_circle(px, py, float(centre[0]), float(centre[1]), r, tol_px)
+    return CircleFit(centre, r, float(np.count_nonzero(inl) / len(inl)), inl)
 
 
 def ellipse_residual(p: np.ndarray, centre: np.ndarray, axes: np.ndarray, angle_deg: float) -> np.ndarray:
@@ -199,14 +237,16 @@ def contour_bend(contour: np.ndarray, window: int = 8, smooth: int = 2) -> np.nd
     if n < 3:
         return np.zeros(n)
     k = max(1, min(int(window), (n - 1) // 2))
-    a, b = np.roll(c, k, axis=0), np.roll(c, -k, axis=0)
+    a = np.concatenate((c[n - k:], c[:n - k]))  # np.roll(c, k, axis=0)
+    b = np.concatenate((c[k:], c[:k]))  # np.roll(c, -k, axis=0)
     t = b - a
     cross = t[:, 0] * (c[:, 1] - a[:, 1]) - t[:, 1] * (c[:, 0] - a[:, 0])
     x, y = c[:, 0], c[:, 1]
-    signed_area = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    x1, y1 = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))  # rolled by -1
+    signed_area = 0.5 * float(np.sum(x * y1 - x1 * y))
     sign = -1.0 if signed_area >= 0 else 1.0
     bend = sign * cross / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-9)
     if smooth > 0 and n > 2 * smooth + 1:  # the mean over 2 smooth + 1 points: less of the pixel staircase
         w = 2 * int(smooth) + 1
-        bend = np.convolve(np.r_[bend[-smooth:], bend, bend[:smooth]], np.ones(w) / w, "valid")
+        bend = np.convolve(np.concatenate((bend[-smooth:], bend, bend[:smooth])), np.full(w, 1.0 / w), "valid")
     return bend

@@ -56,6 +56,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -64,6 +65,7 @@ from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError,
 from harvest_servo.perception.boundary_fit import (
     EDGE_OFFSET_PX,
     CircleFit,
+    _near_circle,
     contour_bend,
     ellipse_residual,
     fit_circle_ransac,
@@ -159,6 +161,7 @@ class Blob:
     depth_m: float = float("nan")
 
 
+@lru_cache(maxsize=32)
 def _kernel(px: int) -> np.ndarray | None:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (px, px)) if px > 1 else None
 
@@ -262,20 +265,42 @@ def _disc(shape: tuple[int, int], centre: np.ndarray, r: float, offset: tuple[in
     return (vv[:, None] ** 2 + uu[None, :] ** 2) <= r * r
 
 
-def _support(centre: np.ndarray, r: float, union: np.ndarray, piece_roi: np.ndarray, roi_off: tuple[int, int]
+class _Known:
+    """The pixels of a class or occluder colour (``union``, whole image, uint8 0/1), plus the components of no
+    known colour that are in front of the blob (``extra[lab]``: a lookup of the labels ``lab`` of
+    :func:`_unknown`), read window by window (the full mask is never built)."""
+
+    __slots__ = ("extra", "lab", "union")
+
+    def __init__(self, union: np.ndarray, lab: np.ndarray | None = None, extra: np.ndarray | None = None) -> None:
+        self.union, self.lab, self.extra = union, lab, extra
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.union.shape  # type: ignore[return-value]
+
+    def window(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        """``union | extra[lab]`` over rows ``y0:y1``, columns ``x0:x1`` (uint8 0/1)."""
+        u = self.union[y0:y1, x0:x1]
+        if self.extra is None or self.lab is None:
+            return u
+        return u | self.extra[self.lab[y0:y1, x0:x1]].view(np.uint8)
+
+
+def _support(centre: np.ndarray, r: float, known_px: _Known, piece_roi: np.ndarray, roi_off: tuple[int, int]
              ) -> float:
     """Fraction of a fitted disc's in-image pixels that are fruit of this class or a known occluder (the rest is
     background the fruit would cover: the fit is not this fruit's); 1 for a disc entirely outside the image."""
-    H, W = union.shape
+    H, W = known_px.shape
     x0, y0 = max(0, int(np.floor(centre[0] - r))), max(0, int(np.floor(centre[1] - r)))
     x1, y1 = min(W, int(np.ceil(centre[0] + r)) + 1), min(H, int(np.ceil(centre[1] + r)) + 1)
     if x0 >= x1 or y0 >= y1:
         return 1.0
     disc = _disc((y1 - y0, x1 - x0), centre, r, (x0, y0))
-    n = int(disc.sum())
+    n = int(np.count_nonzero(disc))
     if n == 0:
         return 1.0
-    known = union[y0:y1, x0:x1] > 0
+    known = known_px.window(y0, y1, x0, x1) > 0
     # the blob itself (a piece of a split blob is not in ``union`` as "other"; it is fruit of this class)
     u0, v0 = roi_off
     ph, pw = piece_roi.shape
@@ -283,20 +308,46 @@ def _support(centre: np.ndarray, r: float, union: np.ndarray, piece_roi: np.ndar
     a1, b1 = min(x1, u0 + pw), min(y1, v0 + ph)
     if a0 < a1 and b0 < b1:
         known[b0 - y0:b1 - y0, a0 - x0:a1 - x0] |= piece_roi[b0 - v0:b1 - v0, a0 - u0:a1 - u0] > 0
-    return float((disc & known).sum() / n)
+    return float(np.count_nonzero(disc & known) / n)
+
+
+class _Explained:
+    """Fraction of the blob's pixels (``piece``, its corner at ``off`` in the image) inside at least one of the
+    discs added so far (each grown by ``slack_px``); each disc is rasterised over its own bounding box only."""
+
+    def __init__(self, piece: np.ndarray, off: tuple[int, int], slack_px: float = 1.5) -> None:
+        self.m = piece > 0
+        self.n = max(1, int(np.count_nonzero(self.m)))
+        self.inside = np.zeros(piece.shape, bool)
+        self.off, self.slack = off, slack_px
+
+    def add(self, centre: np.ndarray, r: float) -> float:
+        """Add the disc (``centre`` image px, radius ``r`` + slack) and return the explained fraction."""
+        R = r + self.slack
+        h, w = self.m.shape
+        cu, cv = float(centre[0]) - self.off[0], float(centre[1]) - self.off[1]
+        if np.isfinite(cu) and np.isfinite(cv) and np.isfinite(R):
+            x0, x1 = max(0, int(np.floor(cu - R)) - 1), min(w, int(np.ceil(cu + R)) + 2)
+            y0, y1 = max(0, int(np.floor(cv - R)) - 1), min(h, int(np.ceil(cv + R)) + 2)
+            if x0 < x1 and y0 < y1:
+                self.inside[y0:y1, x0:x1] |= _disc((y1 - y0, x1 - x0), centre, R,
+                                                   (self.off[0] + x0, self.off[1] + y0))
+        else:  # a non-finite disc: rasterise it over the whole piece as before (NaN compares False)
+            self.inside |= _disc((h, w), centre, R, self.off)
+        return float(np.count_nonzero(self.inside & self.m) / self.n)
 
 
 def _explained(piece: np.ndarray, centres: list[np.ndarray], radii: list[float], off: tuple[int, int],
                slack_px: float = 1.5) -> float:
     """Fraction of the blob's pixels inside at least one of the discs (grown by ``slack_px``)."""
-    inside = np.zeros(piece.shape, bool)
+    e = _Explained(piece, off, slack_px)
+    frac = float(np.count_nonzero(e.inside & e.m) / e.n)
     for c, r in zip(centres, radii, strict=True):
-        inside |= _disc(piece.shape, c, r + slack_px, off)
-    m = piece > 0
-    return float((inside & m).sum() / max(1, int(m.sum())))
+        frac = e.add(c, r)
+    return frac
 
 
-def _circles(pts: np.ndarray, trusted: np.ndarray, piece: np.ndarray, off: tuple[int, int], union: np.ndarray,
+def _circles(pts: np.ndarray, trusted: np.ndarray, piece: np.ndarray, off: tuple[int, int], known: _Known,
              vis_major: float, rng: np.random.Generator, p: _Params) -> list[CircleFit]:
     """Fruit circles of one blob: RANSAC circles on its trusted contour points, one after another (each on the
     points the previous ones leave), while a circle is a fruit's: radius >= ``split_min_radius_px``, not much
@@ -304,14 +355,16 @@ def _circles(pts: np.ndarray, trusted: np.ndarray, piece: np.ndarray, off: tuple
     ``min_fit_support`` of its disc fruit or occluder (:func:`_support`); stops when the discs explain the blob."""
     out: list[CircleFit] = []
     rem = np.flatnonzero(trusted)
+    explained = _Explained(piece, off)
     for _ in range(2 * p.max_fruit_per_blob):
         if len(rem) < 8 or len(out) >= p.max_fruit_per_blob:
             break
+        cand = pts[rem]
         try:
-            c = fit_circle_ransac(pts[rem], rng, iterations=p.ransac_iterations, tol_px=p.ransac_tol_px)
+            c = fit_circle_ransac(cand, rng, iterations=p.ransac_iterations, tol_px=p.ransac_tol_px)
         except InvalidMeasurementError:
             break
-        inl = pts[rem][c.inliers]
+        inl = cand[c.inliers]
         if len(inl) < 3:
             break
         rem = rem[~c.inliers]  # a rejected circle's points are no fruit's outline either
@@ -320,12 +373,37 @@ def _circles(pts: np.ndarray, trusted: np.ndarray, piece: np.ndarray, off: tuple
         density = len(inl) / max(cov * 2.0 * np.pi * c.radius, 1e-9)
         if not (np.isfinite(c.radius) and p.split_min_radius_px <= c.radius <= 2.0 * vis_major + 10.0
                 and len(inl) >= 8 and cov >= p.min_arc_coverage and density >= _MIN_ARC_DENSITY
-                and _support(c.centre, c.radius + EDGE_OFFSET_PX, union, piece, off) >= p.min_fit_support):
+                and _support(c.centre, c.radius + EDGE_OFFSET_PX, known, piece, off) >= p.min_fit_support):
             continue
         out.append(c)
-        if _explained(piece, [f.centre for f in out], [f.radius for f in out], off) >= 0.97:
+        if explained.add(c.centre, c.radius) >= 0.97:
             break
     return out
+
+
+def _nearest_circle(shape: tuple[int, int], off: tuple[int, int], circles: list[CircleFit]) -> np.ndarray:
+    """``shape`` int array: the index of the circle nearest (distance / radius) to each pixel of the window whose
+    corner is ``off`` (image px): ``argmin_k hypot(u - c_k, v - c_k) / r_k``, ties to the first circle. The
+    distances are ``sqrt(du^2 + dv^2)`` from per-column and per-row squares; where the two nearest are within
+    rounding of each other the ``np.hypot`` ones decide, so the result is exactly the ``np.hypot`` one."""
+    h, w = shape
+    uu = np.arange(w, dtype=float) + off[0]
+    vv = np.arange(h, dtype=float) + off[1]
+    near = np.empty((len(circles), h, w))
+    for k, f in enumerate(circles):
+        du, dv = uu - f.centre[0], vv - f.centre[1]
+        np.add((dv * dv)[:, None], (du * du)[None, :], out=near[k])
+        np.sqrt(near[k], out=near[k])
+        near[k] /= f.radius
+    owner = np.argmin(near, axis=0)
+    best = near.min(axis=0)
+    amb = np.count_nonzero(~(near > best * (1.0 + 1e-12)), axis=0) > 1
+    if amb.any():
+        rows, cols = np.nonzero(amb)
+        u, v = uu[cols], vv[rows]
+        owner[rows, cols] = np.argmin(np.stack([np.hypot(u - f.centre[0], v - f.centre[1]) / f.radius
+                                                for f in circles]), axis=0)
+    return owner
 
 
 def _fit(pts: np.ndarray, vis_area: float, vis_axes: np.ndarray, rng: np.random.Generator, p: _Params,
@@ -337,7 +415,8 @@ def _fit(pts: np.ndarray, vis_area: float, vis_axes: np.ndarray, rng: np.random.
         except InvalidMeasurementError:
             return None
     circ = circle
-    inl = np.abs(np.hypot(pts[:, 0] - circ.centre[0], pts[:, 1] - circ.centre[1]) - circ.radius) < p.ransac_tol_px
+    inl = _near_circle(pts[:, 0], pts[:, 1], float(circ.centre[0]), float(circ.centre[1]), float(circ.radius),
+                       p.ransac_tol_px)
     centre, axes, ang, ratio = circ.centre, circ.axes, 0.0, float(inl.mean())
     use_ellipse = p.fit_model == "ellipse" or (
         p.fit_model == "auto" and ratio < p.circle_min_inliers
@@ -359,17 +438,30 @@ def _fit(pts: np.ndarray, vis_area: float, vis_axes: np.ndarray, rng: np.random.
 
 
 @dataclass(frozen=True)
+class _Labels:
+    """Connected components of a whole-image mask: their labels ``lab (H, W) int32`` and ``keep (n,) bool``, which
+    of them are meant; :meth:`window` reads the mask of the kept ones over a window (uint8 0/1)."""
+
+    lab: np.ndarray
+    keep: np.ndarray
+
+    def window(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        return self.keep[self.lab[y0:y1, x0:x1]].view(np.uint8)
+
+
+@dataclass(frozen=True)
 class _Roi:
     """One contour's region of interest: its corner ``(u0, v0)`` in the image, the class-and-occluder ``union``
-    mask (whole image, uint8 0/1), the image shape ``(H, W)`` and the ``backdrop`` (whole image, uint8 0/1, or
-    ``None``): the occluder pixels of a component so large that it is the scene's background (:func:`_backdrop`)."""
+    mask (whole image, uint8 0/1), the image shape ``(H, W)``, the ``backdrop`` (or ``None``): the occluder pixels
+    of a component so large that it is the scene's background (:func:`_backdrop`), and the ``unknown`` components
+    (:func:`_unknown`, or ``None``)."""
 
     u0: int
     v0: int
     union: np.ndarray
     shape: tuple[int, int]
-    backdrop: np.ndarray | None = None
-    unknown: np.ndarray | None = None
+    backdrop: _Labels | None = None
+    unknown: _Labels | None = None
 
 
 #: An occluder component covering at least this fraction of the image is the scene's background (the grove's tan
@@ -377,27 +469,30 @@ class _Roi:
 _BACKDROP_FRACTION = 0.5
 
 
-def _backdrop(occ: np.ndarray) -> np.ndarray | None:
-    """``(H, W) uint8`` 0/1: the occluder pixels (``occ``, uint8) of the components that cover at least
-    :data:`_BACKDROP_FRACTION` of the image (the occluder colour is the background's there); ``None`` if none."""
-    _, lab, stats, _ = cv2.connectedComponentsWithStats((occ > 0).astype(np.uint8), connectivity=8)
-    big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= _BACKDROP_FRACTION * occ.size)
-    big = big[big > 0]
-    if big.size == 0:
+def _backdrop(occ: np.ndarray) -> _Labels | None:
+    """The occluder pixels (``occ``, uint8) of the components that cover at least :data:`_BACKDROP_FRACTION` of
+    the image (the occluder colour is the background's there); ``None`` if none (at once when fewer pixels than
+    that are occluder colour at all)."""
+    if cv2.countNonZero(occ) < _BACKDROP_FRACTION * occ.size:
         return None
-    return np.isin(lab, big).astype(np.uint8)
+    _, lab, stats, _ = cv2.connectedComponentsWithStats((occ > 0).astype(np.uint8), connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= _BACKDROP_FRACTION * occ.size
+    keep[0] = False
+    if not keep.any():
+        return None
+    return _Labels(lab, keep)
 
 
-def _unknown(union: np.ndarray) -> np.ndarray | None:
-    """``(H, W) int32``: the labels (1, 2, ...) of the connected components of pixels of no class or occluder
-    colour that are smaller than :data:`_BACKDROP_FRACTION` of the image (things in the scene, not its background;
-    0 elsewhere); ``None`` if there are none."""
+def _unknown(union: np.ndarray) -> _Labels | None:
+    """The connected components of pixels of no class or occluder colour that are smaller than
+    :data:`_BACKDROP_FRACTION` of the image (things in the scene, not its background; ``keep``); ``None`` if there
+    are none. Label 0 is the pixels of a known colour (never kept)."""
     _, lab, stats, _ = cv2.connectedComponentsWithStats((union == 0).astype(np.uint8), connectivity=8)
     small = stats[:, cv2.CC_STAT_AREA] < _BACKDROP_FRACTION * union.size
     small[0] = False
     if not small.any():
         return None
-    return np.where(small[lab], lab, 0).astype(np.int32)
+    return _Labels(lab, small)
 
 
 def _depth(depth: np.ndarray | None, roi: _Roi, piece: np.ndarray) -> float:
@@ -424,32 +519,34 @@ def _measure(cnt: np.ndarray, piece: np.ndarray, roi: _Roi, thr: ColorThresholds
     solidity = float(min(1.0, cv2.contourArea(cnt) / ha)) if ha > 0 else 1.0
     pts = cnt.reshape(-1, 2).astype(float)
     H, W = roi.shape
-    touches = bool(np.any((pts[:, 0] <= 0) | (pts[:, 1] <= 0) | (pts[:, 0] >= W - 1) | (pts[:, 1] >= H - 1)))
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    touches = bool(lo[0] <= 0 or lo[1] <= 0 or hi[0] >= W - 1 or hi[1] >= H - 1)
     bend = contour_bend(pts, _BEND_WINDOW)
-    union = roi.union
+    known = _Known(roi.union)
+    y0, y1, x0, x1 = roi.v0, roi.v0 + h, roi.u0, roi.u0 + w
     if roi.unknown is not None:
         # a thing of no known colour (the robot's gripper) that cuts a straight or concave edge into the blob is in
         # front of the fruit: an occluder (for the trusted outline and the fits' support), not background
         r0 = p.occluder_margin_px + 1
         q = pts[bend < _CONVEX_SAGITTA_PX].astype(int)
-        labs = set()
         if len(q):
-            for du in range(-r0, r0 + 1):
-                for dv in range(-r0, r0 + 1):
-                    uu = np.clip(q[:, 0] + du, 0, W - 1)
-                    vv = np.clip(q[:, 1] + dv, 0, H - 1)
-                    labs.update(int(x) for x in np.unique(roi.unknown[vv, uu]))
-        labs.discard(0)
-        if labs:
-            union = union | np.isin(roi.unknown, sorted(labs)).astype(np.uint8)
-    others = union[roi.v0:roi.v0 + h, roi.u0:roi.u0 + w] & (1 - piece)
+            d = np.arange(-r0, r0 + 1)
+            uu = np.clip(q[:, 0, None, None] + d[None, :, None], 0, W - 1)
+            vv = np.clip(q[:, 1, None, None] + d[None, None, :], 0, H - 1)
+            labs = np.unique(roi.unknown.lab[vv, uu])
+            labs = labs[roi.unknown.keep[labs]]
+            if labs.size:
+                extra = np.zeros(roi.unknown.keep.shape, bool)
+                extra[labs] = True
+                known = _Known(roi.union, roi.unknown.lab, extra)
+    others = known.window(y0, y1, x0, x1) & (1 - piece)
     occ = cv2.dilate(others, _kernel(2 * p.occluder_margin_px + 1)) if p.occluder_margin_px > 0 else others
     trusted = trusted_contour_points(pts, occ, roi.shape, offset=off)
     if roi.backdrop is not None:
         # an occluder colour that is also the scene's background (the grove's bark and its tan ground): along it a
         # convex stretch of the contour is the fruit's own outline (an occluder in front of the fruit cuts a
         # straight or concave edge into it), unless another occluder (a leaf, another fruit) is next to it too
-        near = roi.backdrop[roi.v0:roi.v0 + h, roi.u0:roi.u0 + w] & others
+        near = roi.backdrop.window(y0, y1, x0, x1) & others
         rest = others & (1 - near)
         if p.occluder_margin_px > 0:
             rest = cv2.dilate(rest, _kernel(2 * p.occluder_margin_px + 1))
@@ -486,15 +583,14 @@ def _measure(cnt: np.ndarray, piece: np.ndarray, roi: _Roi, thr: ColorThresholds
         return [blob(vis_c, vaxes, area, ang, False, float("nan"), unfitted_conf, piece, pts, False, occl_frac)]
     # 2. the fruit circles of the blob (one, or a cluster)
     good = trusted
-    circles = _circles(pts, good, piece, off, union, float(vaxes[0]), rng, p) if good.sum() >= 8 else []
+    circles = _circles(pts, good, piece, off, known, float(vaxes[0]), rng, p) if good.sum() >= 8 else []
     if len(circles) >= 2 and p.split_touching:
-        uu = np.arange(w, dtype=float)[None, :] + off[0]
-        vv = np.arange(h, dtype=float)[:, None] + off[1]
-        near = np.stack([np.hypot(uu - f.centre[0], vv - f.centre[1]) / f.radius for f in circles])
-        owner = np.argmin(near, axis=0)
+        # each pixel of the blob to the nearest circle (distance / radius), computed on the blob's pixels only
+        owner = _nearest_circle((h, w), off, circles)
+        owner[piece == 0] = -1
         out = []
         for k, f in enumerate(circles):
-            m = ((owner == k) & (piece > 0)).astype(np.uint8)
+            m = (owner == k).view(np.uint8)
             a_k, c_k, ax_k, _ = _moments(m)
             if a_k < max(p.keep_area_px, 1.0):
                 continue
@@ -585,7 +681,7 @@ def detect_color(rgb: np.ndarray, thresholds: ColorThresholds | Sequence[ColorTh
                 float(min_fit_support), float(min_fit_explained), bool(merge_fragments))
     _check_params(p)
     rng = np.random.default_rng(0) if rng is None else rng
-    hsv = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2HSV)
+    hsv = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2HSV)  # one conversion for all masks
     shape = (img.shape[0], img.shape[1])
     raw = [t.mask(hsv) for t in classes]
     masks = [_clean(m, p.open_px, p.close_px) for m in raw]
@@ -599,7 +695,7 @@ def detect_color(rgb: np.ndarray, thresholds: ColorThresholds | Sequence[ColorTh
         for m in raw:  # an occluder colour that overlaps a class is that class's fruit, not an occluder
             occ &= ~m
         union |= occ
-    union = (union > 0).astype(np.uint8)
+    union >>= 7  # 0 / 255 -> 0 / 1
     backdrop = _backdrop(occ) if occluders else None
     # where an occluder colour is the background, a thing of no known colour is in the scene (in front of it)
     unknown = _unknown(union) if backdrop is not None else None

@@ -97,7 +97,7 @@ def bench_config(controller: BenchController | str, scenario: BenchScenario | st
     if not c.applies(s.world):
         raise HarvestServoError(f"controller {c.name!r} does not run in scenario {s.name!r}: {c.not_applicable}")
     ov = s.config_overrides(seed)
-    ov.update(dict(c.overrides))
+    ov.update(dict(c.overrides_for(s.world)))
     if c.bounding_gammas and s.case is not None:
         case = s.case
         motion = PendulumSway(case.stem_mm / 1000.0, np.deg2rad(case.amplitude_deg), case.omega_rad_s)

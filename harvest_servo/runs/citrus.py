@@ -186,6 +186,23 @@ def _fruit_baseline(cfg: RunConfig, cam: Any, switching: Any, batch: int, limits
     return FruitPbvs(cam, FruitPbvsGains(gain, alpha), switching, batch, limits=limits)
 
 
+def _dual_camera(cfg: RunConfig, cam: Any, switching: Any, batch: int, limits: Any) -> Any:
+    """``controller.kind`` dual_camera_citrus (:mod:`harvest_servo.control.dual_camera_citrus`): Wang's gain and
+    iteration cap of ``controller.ibvs``, the fixed camera's intrinsics for the virtual ETH camera, ``alpha`` of
+    ``controller.gains``; the move speed is ours' approach bound ``controller.predictive.v_approach_max_m_s``
+    (within ``safety.v_max_m_s``), so the benchmark compares the strategies on the same robot."""
+    from harvest_servo.control.dual_camera_citrus import DualCameraCitrus, DualCameraCitrusConfig
+    from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
+
+    ib = cfg.controller.ibvs
+    speed = min(cfg.controller.predictive.v_approach_max_m_s, cfg.safety.v_max_m_s)
+    dc = DualCameraCitrusConfig(DualCameraIbvsConfig(gain=ib.dual_camera_gain),
+                                max_iterations=ib.dual_camera_max_iterations, speed_m_s=speed)
+    eth = to_camera(cfg, "fixed") if "fixed" in cfg.cameras else None
+    return DualCameraCitrus(cam, dc, switching, batch, eth_camera=eth, alpha=cfg.controller.gains.alpha,
+                            limits=limits)
+
+
 def citrus_faults(cfg: RunConfig) -> tuple[Any, ...]:
     """The fault models of ``cfg.faults`` for the citrus runner (:mod:`harvest_servo.faults`); a fault that cannot
     act in this world raises :class:`ConfigKeyError` naming ``faults[i].kind`` (or ``faults[i].camera``)."""
@@ -241,6 +258,8 @@ def run_citrus_config(cfg: RunConfig, *, log: bool = True, progress: bool = Fals
                                                        model=to_sway_model(cfg), limits=limits)
     elif cfg.controller.kind in ("fruit_ibvs", "fruit_pbvs"):  # the classic baselines on the fruit
         runner.controller = _fruit_baseline(cfg, cam, switching, scene.batch, limits)
+    elif cfg.controller.kind == "dual_camera_citrus":  # Wang's discrete dual-camera IBVS on the free flyer
+        runner.controller = _dual_camera(cfg, cam, switching, scene.batch, limits)
     if completed_safety_configured(cfg.safety):  # the kinematic world has no scene to monitor: no distance
         runner.safety = build_safety_stage(limits, cfg.safety, jacobian=None if chain is None
                                            else camera_jacobian(chain, cam_in_flange))

@@ -4,7 +4,7 @@ belong to that world, run, return a :class:`~harvest_servo.runs.result.RunResult
 world kind -> robot kinds, controller kinds::
 
     citrus_kinematic   free_flyer, panda   robust_citrus, nonrobust_citrus, predictive_robust, fruit_ibvs,
-                                           fruit_pbvs
+                                           fruit_pbvs, dual_camera_citrus
     tomato_kinematic   scara               dual_camera_ibvs
     visp_free_camera   free_flyer          classic_ibvs, pbvs
 """
@@ -20,7 +20,7 @@ from harvest_servo.runs.result import RunResult
 #: world kind -> (robot kinds, controller kinds)
 COMPATIBLE: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "citrus_kinematic": (("free_flyer", "panda"), ("robust_citrus", "nonrobust_citrus", "predictive_robust",
-                                                    "fruit_ibvs", "fruit_pbvs")),
+                                                    "fruit_ibvs", "fruit_pbvs", "dual_camera_citrus")),
     "tomato_kinematic": (("scara",), ("dual_camera_ibvs",)),
     "visp_free_camera": (("free_flyer",), ("classic_ibvs", "pbvs")),
 }

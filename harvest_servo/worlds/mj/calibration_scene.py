@@ -1,10 +1,15 @@
-"""Rendered calibration data with a known ground truth: a chessboard and a camera in MuJoCo.
+"""Rendered calibration data with a known ground truth: a chessboard or a ChArUco board and a camera in MuJoCo.
 
 The board (:class:`~harvest_servo.calibration.board.Chessboard`) is built from geometry, not a texture, so that its
 corners are exact: a white plate (``+z`` side, 0.1 mm behind the printed face, with a white margin of one square)
 and one thin black box per black square whose visible faces lie in the board plane ``z = 0`` (the board frame of
 :mod:`harvest_servo.calibration.board`: the printed face looks along ``-z``). Lighting is a bright headlight with
 strong ambient light, so that the squares are near-uniform whatever the board's tilt.
+
+A :class:`~harvest_servo.calibration.board.CharucoBoard` is a texture (``board.generate_image``, 64 px per square
+and a white margin of half a square, set as the ``MjsTexture``'s ``data``) on a thin box whose front face
+is the board plane ``z = 0``; the texture's rows are stored bottom-up (OpenGL's order) so that the printed image is
+seen unmirrored. Measured: rendered corners within 0.4 px of the projection (320 x 240 and 640 x 480 px).
 
 Three sets (each a :class:`CalibrationSet`; images are ``(H, W, 3) uint8`` RGB, rendered ideal pinhole images
 with 4x multisampling, see :mod:`harvest_servo.worlds.mj.render`):
@@ -33,7 +38,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from harvest_servo.calibration.board import Chessboard
+from harvest_servo.calibration.board import ArucoDictionary, CharucoBoard, Chessboard
 from harvest_servo.calibration.hand_eye import HandEyeMode
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.errors import InvalidParameterError, require_range
@@ -45,6 +50,9 @@ from harvest_servo.worlds.mj.render import CameraRenderer
 DEMO_CAMERA = PinholeCamera(320.0, 318.0, 161.3, 118.6, 320, 240)
 #: 9 x 6 inner corners (cols + rows odd: the orientation is unique), 20 mm squares.
 DEMO_BOARD = Chessboard(9, 6, 0.020)
+#: 7 x 5 squares of 30 mm, 18 mm markers of DICT_4X4_50 (24 inner corners, 17 markers; markers of 0.6 of the
+#: square leave the corner refinement room: 22 mm markers doubled the corner error at 320 x 240 px).
+DEMO_CHARUCO = CharucoBoard(7, 5, 0.030, 0.018, ArucoDictionary.DICT_4X4_50)
 #: Eye-in-hand truth: the camera 60 mm ahead of the flange and off its axis, turned 90 deg about it and tilted 5 deg.
 DEMO_CAMERA_IN_FLANGE = SE3(rot_z(np.pi / 2) @ rot_x(np.radians(5.0)), np.array([0.045, -0.020, 0.060]))
 #: Eye-in-hand: the board flat on a table 0.5 m in front of the base, printed face up (its z points down).
@@ -59,6 +67,7 @@ _BLACK = (0.04, 0.04, 0.04, 1.0)
 _WHITE = (0.96, 0.96, 0.96, 1.0)
 _FACE_GAP_M = 1e-4  # the plate's face sits this far behind the black squares' faces
 _PLATE_M = 3e-3
+_TEX_PX_PER_SQUARE = 64
 
 
 @dataclass(frozen=True)
@@ -67,7 +76,7 @@ class CalibrationSet:
 
     images: tuple[np.ndarray, ...]
     camera: PinholeCamera
-    board: Chessboard
+    board: Chessboard | CharucoBoard
     board_in_camera: tuple[SE3, ...]
     mode: HandEyeMode | None = None
     flange_in_base: tuple[SE3, ...] = ()
@@ -81,8 +90,27 @@ def _quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def _add_board(parent: mujoco.MjsBody, board: Chessboard, pose: SE3, name: str = "board") -> mujoco.MjsBody:
+def _add_charuco(spec: mujoco.MjSpec, body: mujoco.MjsBody, board: CharucoBoard, name: str) -> None:
+    px = _TEX_PX_PER_SQUARE
+    img = board.generate_image(px, px // 2)
+    h, w = img.shape
+    rgb = np.ascontiguousarray(np.repeat(img[::-1, :, None], 3, axis=2))  # bottom-up rows (OpenGL's)
+    tex = spec.add_texture(name=f"{name}_tex", type=mujoco.mjtTexture.mjTEXTURE_2D, width=w, height=h, nchannel=3)
+    tex.data = rgb.tobytes()
+    mat = spec.add_material(name=f"{name}_mat", specular=0.0, shininess=0.0, reflectance=0.0)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"{name}_tex"
+    s = float(board.square_size_m)
+    half = [w / px * s / 2, h / px * s / 2, _PLATE_M / 2]
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=half, material=f"{name}_mat", rgba=[1.0, 1.0, 1.0, 1.0],
+                  pos=[board.squares_x * s / 2, board.squares_y * s / 2, _PLATE_M / 2])
+
+
+def _add_board(spec: mujoco.MjSpec, parent: mujoco.MjsBody, board: Chessboard | CharucoBoard, pose: SE3,
+               name: str = "board") -> mujoco.MjsBody:
     body = parent.add_body(name=name, pos=pose.t, quat=_quat(pose.R))
+    if isinstance(board, CharucoBoard):
+        _add_charuco(spec, body, board, name)
+        return body
     s = float(board.square_size_m)
     x0, y0, x1, y1 = -2 * s, -2 * s, (board.cols + 1) * s, (board.rows + 1) * s  # one white square of margin
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[(x1 - x0) / 2, (y1 - y0) / 2, _PLATE_M / 2],
@@ -105,7 +133,7 @@ def _spec(camera: PinholeCamera) -> mujoco.MjSpec:
     return spec
 
 
-def _in_view(camera: PinholeCamera, board: Chessboard, cam_T_board: SE3, margin_px: float) -> bool:
+def _in_view(camera: PinholeCamera, board: Chessboard | CharucoBoard, cam_T_board: SE3, margin_px: float) -> bool:
     s = float(board.square_size_m)
     pts = cam_T_board.apply(board.outline(margin_m=0.5 * s))
     if np.any(pts[:, 2] <= 0.05):
@@ -116,7 +144,7 @@ def _in_view(camera: PinholeCamera, board: Chessboard, cam_T_board: SE3, margin_
                        & (v <= camera.height - 1 - margin_px)))
 
 
-def sample_board_poses(camera: PinholeCamera, board: Chessboard, n: int, rng: np.random.Generator, *,
+def sample_board_poses(camera: PinholeCamera, board: Chessboard | CharucoBoard, n: int, rng: np.random.Generator, *,
                        distance_m: tuple[float, float] = (0.22, 0.40), max_tilt_deg: float = 45.0,
                        max_turn_deg: float = 25.0, margin_px: float = 6.0) -> list[SE3]:
     """``n`` poses ``camera_T_board`` with the printed face towards the camera (board ``z`` away from it), tilted
@@ -130,14 +158,13 @@ def sample_board_poses(camera: PinholeCamera, board: Chessboard, n: int, rng: np
     require_range("distance_m[0]", lo, 0.05, 100.0)
     require_range("distance_m[1]", hi, lo, 100.0)
     require_range("max_tilt_deg", max_tilt_deg, 0.0, 70.0)
-    centre = np.array([(board.cols - 1) * board.square_size_m / 2, (board.rows - 1) * board.square_size_m / 2, 0.0])
+    centre = board.centre
     out: list[SE3] = []
     tries = 0
     while len(out) < int(n):
         tries += 1
         if tries > 2000 * int(n):
-            raise InvalidParameterError(f"the {board.cols}x{board.rows} board of {board.square_size_m * 1000:g} mm "
-                                        f"squares does not fit the {camera.width}x{camera.height} image at "
+            raise InvalidParameterError(f"the {board.label} does not fit the {camera.width}x{camera.height} image at "
                                         f"distance_m = {distance_m}; use a farther distance or a smaller board")
         a, b = np.radians(rng.uniform(-max_tilt_deg, max_tilt_deg, 2))
         c = np.radians(rng.uniform(-max_turn_deg, max_turn_deg))
@@ -163,12 +190,12 @@ def _render(model: mujoco.MjModel, data: mujoco.MjData, set_pose, poses: list[SE
 
 
 def render_intrinsics_set(n: int, rng: np.random.Generator, camera: PinholeCamera = DEMO_CAMERA,
-                          board: Chessboard = DEMO_BOARD, **pose_kwargs: object) -> CalibrationSet:
+                          board: Chessboard | CharucoBoard = DEMO_BOARD, **pose_kwargs: object) -> CalibrationSet:
     """The board at ``n`` seeded poses in front of a fixed camera (the world frame is the optical frame)."""
     spec = _spec(camera)
     add_camera(spec, "calib_camera", camera, SE3.identity())
     mocap = spec.worldbody.add_body(name="board_mocap", mocap=True)
-    _add_board(mocap, board, SE3.identity())
+    _add_board(spec, mocap, board, SE3.identity())
     model = spec.compile()
     data = mujoco.MjData(model)
     poses = sample_board_poses(camera, board, n, rng, **pose_kwargs)  # type: ignore[arg-type]
@@ -181,7 +208,7 @@ def render_intrinsics_set(n: int, rng: np.random.Generator, camera: PinholeCamer
 
 
 def render_hand_eye_set(mode: HandEyeMode, n: int, rng: np.random.Generator, camera: PinholeCamera = DEMO_CAMERA,
-                        board: Chessboard = DEMO_BOARD, *, camera_in_flange: SE3 = DEMO_CAMERA_IN_FLANGE,
+                        board: Chessboard | CharucoBoard = DEMO_BOARD, *, camera_in_flange: SE3 = DEMO_CAMERA_IN_FLANGE,
                         board_in_base: SE3 = DEMO_BOARD_IN_BASE, camera_in_base: SE3 = DEMO_CAMERA_IN_BASE,
                         board_in_flange: SE3 = DEMO_BOARD_IN_FLANGE, **pose_kwargs: object) -> CalibrationSet:
     """Eye-in-hand or eye-to-hand images with the flange poses and the true transforms (module docstring)."""
@@ -194,11 +221,11 @@ def render_hand_eye_set(mode: HandEyeMode, n: int, rng: np.random.Generator, cam
     if mode is HandEyeMode.EYE_IN_HAND:
         X, T = camera_in_flange, board_in_base
         add_camera(flange, "calib_camera", camera, X)
-        _add_board(spec.worldbody, board, T)
+        _add_board(spec, spec.worldbody, board, T)
     else:
         X, T = camera_in_base, board_in_flange
         add_camera(spec.worldbody, "calib_camera", camera, X)
-        _add_board(flange, board, T)
+        _add_board(spec, flange, board, T)
     model = spec.compile()
     data = mujoco.MjData(model)
     cam_T_board = sample_board_poses(camera, board, n, rng, **pose_kwargs)  # type: ignore[arg-type]
@@ -216,5 +243,5 @@ def render_hand_eye_set(mode: HandEyeMode, n: int, rng: np.random.Generator, cam
 
 
 __all__ = ["DEMO_BOARD", "DEMO_BOARD_IN_BASE", "DEMO_BOARD_IN_FLANGE", "DEMO_CAMERA", "DEMO_CAMERA_IN_BASE",
-           "DEMO_CAMERA_IN_FLANGE", "CalibrationSet", "render_hand_eye_set", "render_intrinsics_set",
+           "DEMO_CAMERA_IN_FLANGE", "DEMO_CHARUCO", "CalibrationSet", "render_hand_eye_set", "render_intrinsics_set",
            "sample_board_poses"]
