@@ -19,7 +19,7 @@ for arg in "$@"; do
 done
 
 MSG_PKGS="python3-rospy python3-rosbag python3-tf2-ros python3-std-msgs python3-sensor-msgs python3-geometry-msgs \
-python3-visualization-msgs python3-diagnostic-msgs python3-tf2-msgs python3-rosgraph-msgs"
+python3-visualization-msgs python3-diagnostic-msgs python3-tf2-msgs python3-rosgraph-msgs python3-trajectory-msgs"
 CORE_PKGS="python3-roslaunch python3-rosmaster python3-rostopic python3-rosnode python3-rosparam python3-rosgraph rosout"
 
 installed() {

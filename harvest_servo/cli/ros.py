@@ -3,7 +3,10 @@
 ``ros export-calibration BAG --out DIR`` writes a bag's images and tf poses in the calibration format.
 
 CONFIG is a YAML file, a preset name, or ``ros_citrus`` (``ros_citrus_vga``: 640 x 480 cameras), the ``mehta2016``
-preset with the settings a loop over the wire needs (:data:`harvest_servo.node.configs.ROS_CITRUS_OVERRIDES`);
+preset with the settings a loop over the wire needs (:data:`harvest_servo.node.configs.ROS_CITRUS_OVERRIDES`), or
+``ros_tomato`` (the ``wang`` preset with 15 Hz cameras): a tomato configuration (``world.kind: tomato_kinematic``, as
+``wang``) runs the tomato SCARA node and sim (joint setpoints instead of twists). ``ros sim --world mujoco`` runs the
+MuJoCo citrus world (rendered cameras, a Panda driven by the received twists) instead of the synthetic one;
 ``ros config`` prints that YAML to start a robot's file from. Both commands need a running roscore
 (``ROS_MASTER_URI``) and the ROS packages (``sh scripts/ensure_ros.sh``); without them they exit 2 with one line.
 """
@@ -22,12 +25,12 @@ def _config(ns: argparse.Namespace):  # type: ignore[no-untyped-def]
     from harvest_servo.node.configs import node_config
 
     src = ns.config
-    if src not in PRESETS and src not in ("ros_citrus", "ros_citrus_vga"):
+    if src not in PRESETS and src not in ("ros_citrus", "ros_citrus_vga", "ros_tomato"):
         from pathlib import Path
 
         if not Path(src).is_file():
             raise CliInputError(f"argument CONFIG: {src!r} is neither a preset (ros_citrus, ros_citrus_vga, "
-                                f"{', '.join(sorted(PRESETS))}) nor a readable file")
+                                f"ros_tomato, {', '.join(sorted(PRESETS))}) nor a readable file")
     return node_config(src, list(ns.set or []))
 
 
@@ -38,10 +41,17 @@ def _run(ns: argparse.Namespace) -> int:
 
 
 def _sim(ns: argparse.Namespace) -> int:
+    from harvest_servo.node.configs import is_tomato_config
     from harvest_servo.ros.sim import run_sim
 
-    return run_sim(_config(ns), stop_cameras_after_s=ns.stop_cameras_after, duration_s=ns.duration,
-                   image_encoding=ns.encoding, depth=not ns.no_depth)
+    cfg = _config(ns)
+    if ns.world == "mujoco" and is_tomato_config(cfg):
+        raise CliInputError("argument --world: mujoco is the citrus world; a tomato CONFIG has only 'synthetic'")
+    if ns.joint_speed_scale != 1.0 and not is_tomato_config(cfg):
+        raise CliInputError("argument --joint-speed-scale: only the tomato sim has a joint-position arm")
+    return run_sim(cfg, stop_cameras_after_s=ns.stop_cameras_after, duration_s=ns.duration,
+                   image_encoding=ns.encoding, depth=not ns.no_depth, world=ns.world,
+                   depth_encoding=ns.depth_encoding, joint_speed_scale=float(ns.joint_speed_scale))
 
 
 def _show(ns: argparse.Namespace) -> int:
@@ -92,7 +102,8 @@ def _export(ns: argparse.Namespace) -> int:
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
-    p.add_argument("config", metavar="CONFIG", help="ros_citrus, ros_citrus_vga, a preset name or a YAML file")
+    p.add_argument("config", metavar="CONFIG",
+                   help="ros_citrus, ros_citrus_vga, ros_tomato, a preset name (wang: tomato) or a YAML file")
     p.add_argument("--set", action="append", metavar="KEY.PATH=VALUE", default=[],
                    help="override a configuration key (repeatable)")
 
@@ -101,11 +112,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("ros", help="the ROS 1 node (ros run) and its simulator (ros sim)", description=__doc__)
     rsub = p.add_subparsers(dest="ros_command", metavar="{run,sim,replay,export-calibration,config}",
                              required=True)
-    r = rsub.add_parser("run", help="the citrus node: images in, camera twists out (needs roscore)",
+    r = rsub.add_parser("run", help="the node: images in, camera twists (citrus) or joint setpoints (tomato) out "
+                        "(needs roscore)",
                         description=__doc__)
     _add_config(r)
     r.set_defaults(func=_run)
-    s = rsub.add_parser("sim", help="the simulator: rendered cameras out, twists in (needs roscore)",
+    s = rsub.add_parser("sim", help="the simulator: rendered cameras out, twists / joint setpoints in (needs roscore)",
                         description=__doc__)
     _add_config(s)
     add_number(s, "--stop-cameras-after", lo=0.0, hi=1e6, unit="s", default=None,
@@ -114,6 +126,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                help="exit after this much simulated time (default: run until SIGINT)")
     s.add_argument("--encoding", choices=ENCODINGS, default="rgb8", help="colour image encoding")
     s.add_argument("--no-depth", action="store_true", help="do not publish the depth images")
+    s.add_argument("--world", choices=("synthetic", "mujoco"), default="synthetic",
+                   help="citrus: the synthetic sim or the MuJoCo world (rendered cameras, Panda arm)")
+    s.add_argument("--depth-encoding", choices=("16UC1", "32FC1"), default="16UC1",
+                   help="tomato: the ETH depth image (16UC1 mm or 32FC1 m)")
+    add_number(s, "--joint-speed-scale", lo=0.0, hi=100.0, lo_open=True, default=1.0,
+               help="tomato: scale the arm's joint speeds (a slow arm for the halt test)")
     s.set_defaults(func=_sim)
     rp = rsub.add_parser("replay", help="replay a recorded bag into the node offline (no roscore); JSON summary",
                          description=__doc__)

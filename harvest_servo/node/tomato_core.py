@@ -29,10 +29,11 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.control.scara_setpoint import ScaraJointCommand
 from harvest_servo.control.tomato_event import EventConfig, EventOutcome
 from harvest_servo.errors import ConfigurationError, InvalidParameterError
@@ -60,7 +61,7 @@ class TomatoNodeCore:
     def __init__(self, placement: TomatoPlacement | None = None, *, clock: Callable[[], float] = time.time,
                  rng: np.random.Generator | None = None, limits: WatchdogLimits | None = None,
                  camera_rate_hz: float = 15.0, settle_tol: float = 2e-3, settle_s: float = 2.0,
-                 still_s: float = 0.2) -> None:
+                 still_s: float = 0.2, models: Mapping[str, PinholeCamera] | None = None) -> None:
         self.placement = placement or node_placement()
         self.clock = clock
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -75,8 +76,12 @@ class TomatoNodeCore:
         self._moved_t = float("-inf")
         ev = self.placement.controller.config
         self.names = {ETH: ev.eth_camera, EIH: ev.eih_camera}
-        rig = {c.name: c.model for c in TomatoPlacement().cameras}
-        self.models = {ETH: rig[ev.eth_camera], EIH: rig[ev.eih_camera]}
+        if models is None:  # the seed's rig (the placement's own, when built from a configuration: ``models``)
+            rig = {c.name: c.model for c in TomatoPlacement().cameras}
+            models = {ETH: rig[ev.eth_camera], EIH: rig[ev.eih_camera]}
+        if set(models) != {ETH, EIH}:
+            raise InvalidParameterError(f"models has cameras {sorted(models)}; {[ETH, EIH]} are needed")
+        self.models = {ETH: models[ETH], EIH: models[EIH]}
         scale = self.models[EIH].width / 640.0
         stages = pixel_tomato_stages(ev.eth_camera, ev.eih_camera, resolution_scale=scale)
         self.perception = {ETH: stages[ev.eth_camera], EIH: stages[ev.eih_camera]}

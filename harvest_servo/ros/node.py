@@ -262,13 +262,20 @@ class RosCitrusNode:
 
 
 def run_node(cfg: RunConfig) -> int:
-    """``harvest-servo ros run``: build and spin the node; raises :class:`ConfigurationError` without roscore."""
+    """``harvest-servo ros run``: build and spin the node (the tomato node, :mod:`harvest_servo.ros.tomato_node`,
+    for a tomato configuration); raises :class:`ConfigurationError` without roscore."""
     require_ros()
     if not master_online():
         import os
 
         raise ConfigurationError(f"no roscore at ROS_MASTER_URI = {os.environ.get('ROS_MASTER_URI', '(unset)')}; "
                                  "start one with: roscore")
+    from harvest_servo.node.configs import is_tomato_config
+
+    if is_tomato_config(cfg):
+        from harvest_servo.ros.tomato_node import RosTomatoNode
+
+        return RosTomatoNode(cfg).spin()
     return RosCitrusNode(cfg).spin()
 
 

@@ -148,12 +148,35 @@ class RosCitrusSim:
         return 0
 
 
+WORLDS = ("synthetic", "mujoco")
+
+
 def run_sim(cfg: RunConfig, *, stop_cameras_after_s: float | None = None, duration_s: float | None = None,
-            image_encoding: str = "rgb8", depth: bool = True) -> int:
-    """``harvest-servo ros sim``."""
+            image_encoding: str = "rgb8", depth: bool = True, world: str = "synthetic",
+            depth_encoding: str = "16UC1", joint_speed_scale: float = 1.0) -> int:
+    """``harvest-servo ros sim``: the synthetic citrus sim, the tomato sim (:mod:`harvest_servo.ros.tomato_sim`) for a
+    tomato configuration, or the MuJoCo citrus world (``world="mujoco"``, :mod:`harvest_servo.ros.mujoco_sim`)."""
     require_ros()
+    from harvest_servo.errors import ConfigurationError
+    from harvest_servo.node.configs import is_tomato_config
+
+    if world not in WORLDS:
+        raise ConfigurationError(f"world = {world!r} is not one of {list(WORLDS)}")
+    if is_tomato_config(cfg):
+        if world != "synthetic":
+            raise ConfigurationError(f"world = {world!r}: the tomato configuration has only the synthetic sim")
+        from harvest_servo.ros.tomato_sim import RosTomatoSim
+
+        return RosTomatoSim(cfg, stop_cameras_after_s=stop_cameras_after_s, duration_s=duration_s,
+                            image_encoding=image_encoding, depth=depth, depth_encoding=depth_encoding,
+                            joint_speed_scale=joint_speed_scale).spin()
+    if world == "mujoco":
+        from harvest_servo.ros.mujoco_sim import RosMujocoCitrusSim
+
+        return RosMujocoCitrusSim(cfg, stop_cameras_after_s=stop_cameras_after_s, duration_s=duration_s,
+                                  image_encoding=image_encoding, depth=depth).spin()
     return RosCitrusSim(cfg, stop_cameras_after_s=stop_cameras_after_s, duration_s=duration_s,
                         image_encoding=image_encoding, depth=depth).spin()
 
 
-__all__ = ["PHYSICS_HZ", "TRUTH_TOPIC", "RosCitrusSim", "run_sim"]
+__all__ = ["PHYSICS_HZ", "TRUTH_TOPIC", "WORLDS", "RosCitrusSim", "run_sim"]
