@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 MODULES = ("bench_classic", "bench_citrus", "bench_arm", "bench_wang", "bench_logging",
-           "bench_sweep", "bench_render", "bench_mujoco", "bench_onnx", "bench_perception")
+           "bench_sweep", "bench_render", "bench_mujoco", "bench_onnx", "bench_perception", "bench_ros")
 HEADLINE = ("classic_ibvs_step_us", "mvtb_ibvs_step_us", "classic_ibvs_speedup_vs_mvtb", "supervisor_step_us",
             "robust_translation_step_us", "arm_tick_us", "arm_jacobian_us", "batch_steps_per_s",
             "ibvs_iteration_us", "event_ms", "citrus_run_tick_us", "log_overhead_pct", "log_and_csv_overhead_pct",
@@ -27,7 +27,8 @@ HEADLINE = ("classic_ibvs_step_us", "mvtb_ibvs_step_us", "classic_ibvs_speedup_v
             "render_rgb_320_fps", "render_all_320_fps", "render_capture_320_fps", "mj_step_per_s",
             "mj_world_step_per_s", "e2e_rtf_640", "render_only_rtf_640", "non_render_share_640", "e2e_rtf_320",
             "render_only_rtf_320", "non_render_share_320", "e2e_rtf_color_320", "color_non_render_share_320",
-            "onnx_overhead_ms", "color_detect_640_ms", "color_detect_640_3class_ms")
+            "onnx_overhead_ms", "color_detect_640_ms", "color_detect_640_3class_ms", "ros_latency_median_ms",
+            "ros_latency_p99_ms", "ros_node_cpu_pct")
 
 
 def collect(modules: tuple[str, ...] = MODULES) -> dict[str, Any]:
