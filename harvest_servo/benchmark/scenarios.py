@@ -9,6 +9,13 @@ cases: the pendulum sway (53)-(54) with stem ``r = 400`` mm and amplitude ``A = 
 Fault scenarios add a fault to ``sway140`` (``gust``: to the still fruit). ``sway140_cam30_lat100`` is issue 10's
 field case exactly (:data:`~harvest_servo.scenarios.field_case.FIELD_CASE`).
 
+MuJoCo scenarios (world ``citrus_mujoco``, only with ``harvest-servo benchmark --mujoco``): the Panda approaches
+a seeded target fruit of the MuJoCo grove (:mod:`harvest_servo.worlds.mj.grove`, the default grove, seed 0) through
+the rendered segmentation, every stem swung 10 deg out at the start, under the grove's seeded wind gusts (the
+``wind_seed`` and the target drawn from the trial's seed; :mod:`harvest_servo.runs.benchmark_mujoco`):
+``grove_wind`` the default gusts (0.5 gusts/s, mean peak 0.3 N), ``grove_gust_strong`` stronger and more frequent
+gusts (1.5 gusts/s, mean peak 1.5 N); ``grove`` holds the :class:`GroveParams` overrides (field -> value).
+
 ``levels`` place a scenario on the report's plots: ``{plot family: level}`` (e.g. ``sway140`` is at ``d_c = 140``
 mm on the sway plot, at 0 ms on the latency plot, at 100 Hz on the camera-rate plot, at 0 % on the drop-out plot).
 """
@@ -29,16 +36,18 @@ class BenchWorld(enum.StrEnum):
 
     CITRUS = "citrus_kinematic"
     TOMATO = "tomato_kinematic"
+    MUJOCO = "citrus_mujoco"
 
 
-BASE_PRESETS = {BenchWorld.CITRUS: "mehta2016", BenchWorld.TOMATO: "wang"}
+BASE_PRESETS = {BenchWorld.CITRUS: "mehta2016", BenchWorld.TOMATO: "wang", BenchWorld.MUJOCO: "mehta2016-panda"}
 STEM_MM = 400.0
 
 
 @dataclass(frozen=True)
 class BenchScenario:
     """One scenario: its ``world``, the citrus field case (``None`` in the tomato world), further ``overrides``
-    (key path -> value), ``faults`` (the ``faults:`` list, plain mappings), plot ``levels`` and a description."""
+    (key path -> value), ``faults`` (the ``faults:`` list, plain mappings), plot ``levels`` and a description; in
+    the MuJoCo world ``grove`` (GroveParams field -> value) and the episode's ``duration_s`` (s)."""
 
     name: str
     world: BenchWorld
@@ -47,6 +56,12 @@ class BenchScenario:
     overrides: tuple[tuple[str, Any], ...] = ()
     faults: tuple[dict[str, Any], ...] = ()
     levels: dict[str, float] = field(default_factory=dict)
+    grove: tuple[tuple[str, Any], ...] = ()
+    duration_s: float = 5.0
+
+    @property
+    def mujoco(self) -> bool:
+        return self.world is BenchWorld.MUJOCO
 
     @property
     def preset(self) -> str:
@@ -116,9 +131,19 @@ _LIST: tuple[BenchScenario, ...] = (
                   faults=(_CALIB_TOMATO,)),
 )
 
-BENCH_SCENARIOS: dict[str, BenchScenario] = {s.name: s for s in _LIST}
-#: What ``harvest-servo benchmark`` runs without ``--scenarios``: all of them.
-DEFAULT_SCENARIOS: tuple[str, ...] = tuple(BENCH_SCENARIOS)
+_MUJOCO: tuple[BenchScenario, ...] = (
+    BenchScenario("grove_wind", BenchWorld.MUJOCO, "MuJoCo grove, Panda, a seeded target fruit, the default wind "
+                  "gusts (0.5 /s, mean peak 0.3 N)"),
+    BenchScenario("grove_gust_strong", BenchWorld.MUJOCO, "MuJoCo grove, Panda, a seeded target fruit, strong "
+                  "gusts (1.5 /s, mean peak 1.5 N)",
+                  grove=(("wind_gust_rate_hz", 1.5), ("wind_mean_force_n", 1.5))),
+)
+
+BENCH_SCENARIOS: dict[str, BenchScenario] = {s.name: s for s in (*_LIST, *_MUJOCO)}
+#: What ``harvest-servo benchmark`` runs without ``--scenarios``: every kinematic scenario.
+DEFAULT_SCENARIOS: tuple[str, ...] = tuple(s.name for s in _LIST)
+#: The MuJoCo scenarios ``--mujoco`` adds.
+MUJOCO_SCENARIOS: tuple[str, ...] = tuple(s.name for s in _MUJOCO)
 #: Plot families: name -> (axis label, scenario names along it).
 PLOT_FAMILIES: dict[str, str] = {"sway": "sway d_c (mm)", "dropout": "detection drop-out (%)",
                                  "latency": "camera latency (ms), 100 Hz", "camera_rate": "camera rate (Hz)"}
@@ -129,5 +154,5 @@ def bench_scenario(name: str) -> BenchScenario:
     return BENCH_SCENARIOS[require_option("scenario", name, BENCH_SCENARIOS)]
 
 
-__all__ = ["BASE_PRESETS", "BENCH_SCENARIOS", "DEFAULT_SCENARIOS", "PLOT_FAMILIES", "BenchScenario", "BenchWorld",
-           "bench_scenario"]
+__all__ = ["BASE_PRESETS", "BENCH_SCENARIOS", "DEFAULT_SCENARIOS", "MUJOCO_SCENARIOS", "PLOT_FAMILIES", "BenchScenario",
+           "BenchWorld", "bench_scenario"]

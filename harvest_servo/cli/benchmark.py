@@ -1,11 +1,14 @@
 """``harvest-servo benchmark --out DIR [--trials N] [--backend local|ray] [--scenarios a,b] [--controllers a,b]
-[--workers K] [--resume]``: issue 10's harvest benchmark, every controller x scenario x seeded trials.
+[--workers K] [--resume] [--mujoco]``: issue 10's harvest benchmark, every controller x scenario x seeded trials.
 
 Trials run on the sweeps' backends (local processes or Ray, :mod:`harvest_servo.sweeps.backends`) and stream to
 DIR/trials.jsonl; DIR then holds metrics.json (per controller and scenario: success rate with its Wilson interval,
 mean cycle time, steady RMS image error and command jerk with t-intervals, n/a reasons, the field-case claim),
 report.md (a table per scenario; where ours does not win, said in words) and PNG figures. ``--resume`` keeps the
 trials DIR already holds. ``--scenarios sway140_cam30_lat100 --trials 10`` reruns the field case in seconds.
+``--mujoco`` adds the MuJoCo grove scenarios (``grove_wind``, ``grove_gust_strong``: the Panda approaching a seeded
+fruit under wind gusts, rendered segmentation; about 1-5 s per trial; use 1-2 trials); naming one in
+``--scenarios`` needs ``--mujoco`` (and an OpenGL backend, EGL or OSMesa).
 Bad input exits 2 with one line naming the flag.
 """
 
@@ -64,11 +67,21 @@ def _names(flag: str, text: str | None, table: dict[str, Any], default: tuple[st
 
 def _run(ns: argparse.Namespace) -> int:
     from harvest_servo.benchmark.controllers import BENCH_CONTROLLERS, DEFAULT_CONTROLLERS
-    from harvest_servo.benchmark.scenarios import BENCH_SCENARIOS, DEFAULT_SCENARIOS
+    from harvest_servo.benchmark.scenarios import BENCH_SCENARIOS, DEFAULT_SCENARIOS, MUJOCO_SCENARIOS
     from harvest_servo.runs.benchmark import BenchPlan, run_benchmark
     from harvest_servo.sweeps.backends import LocalBackend, RayBackend
 
-    scenarios = _names("--scenarios", ns.scenarios, BENCH_SCENARIOS, DEFAULT_SCENARIOS)
+    default = (*DEFAULT_SCENARIOS, *MUJOCO_SCENARIOS) if ns.mujoco else DEFAULT_SCENARIOS
+    scenarios = _names("--scenarios", ns.scenarios, BENCH_SCENARIOS, default)
+    mj = [s for s in scenarios if s in MUJOCO_SCENARIOS]
+    if mj and not ns.mujoco:
+        raise CliInputError(f"argument --scenarios: {mj[0]!r} is a MuJoCo grove scenario; add --mujoco to run it")
+    if mj:
+        from harvest_servo.worlds.mj.render import gl_backend
+
+        if gl_backend() is None:
+            raise CliInputError("argument --mujoco: no OpenGL backend (EGL or OSMesa) can be created here to render "
+                                "the grove's cameras")
     controllers = _names("--controllers", ns.controllers, BENCH_CONTROLLERS, DEFAULT_CONTROLLERS)
     if ns.backend == "local":
         if ns.address is not None:
@@ -110,6 +123,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="with --backend ray: the cluster to connect to (default: start a local one)")
     add_number(p, "--seed", lo=0, hi=SEED_MAX, integer=True, default=0, help="base seed: trial t uses SEED + t")
     p.add_argument("--resume", action="store_true", help="keep the trials DIR/trials.jsonl already holds")
+    p.add_argument("--mujoco", action="store_true",
+                   help="also the MuJoCo grove scenarios (wind gusts, detachment, branch contacts; slow: 1-2 trials)")
     add_no_progress(p)
     p.set_defaults(func=_run)
 

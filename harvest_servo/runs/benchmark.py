@@ -20,6 +20,11 @@ law is a sequence of position steps). Per (controller, scenario): success rate w
 cycle time (over the successful trials) and mean steady RMS and jerk with Student-t 95 % intervals
 (:mod:`harvest_servo.benchmark.stats`).
 
+MuJoCo grove scenarios (``--mujoco``, :mod:`harvest_servo.runs.benchmark_mujoco`): the same keys (``steady_rms_px``
+and ``jerk_m_s3`` over the last second of the approach; success the IR switch on the intended fruit), plus per
+(controller, scenario) ``detached_rate`` (the approach pulled the target off its stem: damage; Wilson 95 %) and the
+mean ``branch_contacts`` (physics steps touching a branch or stem).
+
 "Ours wins" a scenario when its success rate is the highest, its mean cycle time and its mean steady RMS the
 lowest of the controllers run there (ties count as wins); every scenario where it does not is listed with the
 metric and the controller that beats it.
@@ -59,6 +64,7 @@ from harvest_servo.config.schema import RunConfig
 from harvest_servo.errors import HarvestServoError, require_range
 from harvest_servo.experiments.mehta2016.config import Mehta2016Config
 from harvest_servo.experiments.mehta2016.reproduction import gammas_for
+from harvest_servo.runs.benchmark_mujoco import MjBenchTrial, mujoco_trial, run_mujoco_trial
 from harvest_servo.runs.citrus import run_citrus_config
 from harvest_servo.runs.execute import execute
 from harvest_servo.runs.field_case import steady_jerk
@@ -108,6 +114,14 @@ def bench_config(controller: BenchController | str, scenario: BenchScenario | st
     return load_config(s.preset, ov)
 
 
+def bench_task(controller: BenchController | str, scenario: BenchScenario | str, seed: int
+               ) -> RunConfig | MjBenchTrial:
+    """What :func:`run_bench_trial` runs: :func:`bench_config`, or in the MuJoCo world its :class:`MjBenchTrial`."""
+    s = bench_scenario(scenario) if isinstance(scenario, str) else scenario
+    cfg = bench_config(controller, s, seed)
+    return mujoco_trial(cfg, s, seed) if s.mujoco else cfg
+
+
 def _finite(x: Any) -> float | None:
     if x is None or isinstance(x, bool):
         return None
@@ -115,8 +129,10 @@ def _finite(x: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def run_bench_trial(cfg: RunConfig) -> dict[str, Any]:
+def run_bench_trial(cfg: RunConfig | MjBenchTrial) -> dict[str, Any]:
     """One trial's benchmark metrics (module docstring); deterministic in ``cfg``."""
+    if isinstance(cfg, MjBenchTrial):
+        return run_mujoco_trial(cfg)
     if cfg.world.kind == BenchWorld.CITRUS.value:
         res = run_citrus_config(cfg, log=True)
         m = res.metrics
@@ -241,7 +257,7 @@ def run_benchmark(plan: BenchPlan, out_dir: Path | str, backend: Any = None, *, 
     rows = plan.rows()
     pending = [r for r in rows if r.id not in done]
     t0 = time.perf_counter()
-    tasks = ((r, bench_config(r.controller, r.scenario, r.seed)) for r in pending)
+    tasks = ((r, bench_task(r.controller, r.scenario, r.seed)) for r in pending)
     bar = None
     if progress and sys.stderr.isatty() and pending:
         from tqdm import tqdm
@@ -288,7 +304,7 @@ def _cell(controller: BenchController, scenario: BenchScenario, recs: list[dict[
     base: dict[str, Any] = {"controller": controller.name, "scenario": scenario.name, "world": scenario.world.value}
     if not controller.applies(scenario.world):
         return {**base, "trials": 0, "success_rate": None, "mean_cycle_s": None, "steady_rms_px": None,
-                "jerk_m_s3": None, "not_applicable": controller.not_applicable}
+                "jerk_m_s3": None, "not_applicable": controller.reason_for(scenario.world)}
     ok = [r["metrics"] for r in recs if r.get("metrics") is not None]
     failed = [r["error"] for r in recs if r.get("error")]
     succ = wilson_interval(sum(bool(m["success"]) for m in ok), len(ok))
@@ -296,6 +312,12 @@ def _cell(controller: BenchController, scenario: BenchScenario, recs: list[dict[
     rms = mean_interval([m["steady_rms_px"] for m in ok], floor=0.0)
     jerk = mean_interval([m["jerk_m_s3"] for m in ok], floor=0.0)
     reach = [m["t_reach_s"] for m in ok if m["success"] and m["t_reach_s"] is not None]
+    extra: dict[str, Any] = {}
+    if scenario.mujoco:
+        det = wilson_interval(sum(bool(m.get("detached")) for m in ok), len(ok))
+        br = mean_interval([m.get("branch_contacts") for m in ok], floor=0.0)
+        extra = {"detached_rate": det.value, "detached_ci95": [det.lo, det.hi], "branch_contacts": br.value,
+                 "branch_contacts_ci95": [br.lo, br.hi]}
     return {**base, "trials": len(ok), "trials_planned": trials, "trials_failed": len(failed),
             "success_rate": succ.value, "success_ci95": [succ.lo, succ.hi],
             "mean_cycle_s": cyc.value, "cycle_ci95": [cyc.lo, cyc.hi], "max_cycle_s": max(reach) if reach else None,
@@ -303,7 +325,7 @@ def _cell(controller: BenchController, scenario: BenchScenario, recs: list[dict[
             "steady_rms_missing": len(ok) - rms.n, "max_steady_rms_px": max(
                 (m["steady_rms_px"] for m in ok if m["steady_rms_px"] is not None), default=None),
             "jerk_m_s3": jerk.value, "jerk_ci95": [jerk.lo, jerk.hi], "errors": failed[:3],
-            "not_applicable": None}
+            "not_applicable": None, **extra}
 
 
 def _lt(a: float | None, b: float | None) -> bool:
@@ -425,17 +447,24 @@ def render_report(metrics: Mapping[str, Any]) -> str:
     lines += [""]
     for name in plan["scenarios"]:
         s = metrics["scenarios"][name]
+        mj = s["world"] == BenchWorld.MUJOCO.value
         lines += [f"## `{name}`", "", s["description"] + f" ({s['world']}).", "",
-                  "| controller | trials | success [95 %] | cycle s [95 %] | steady px [95 %] | jerk m/s^3 |",
-                  "|---|---|---|---|---|---|"]
+                  "| controller | trials | success [95 %] | cycle s [95 %] | steady px [95 %] | jerk m/s^3 |"
+                  + (" detached | branch contacts |" if mj else ""),
+                  "|---|---|---|---|---|---|" + ("---|---|" if mj else "")]
+        if mj:
+            lines[-4] = (s["description"] + f" ({s['world']}). Steady and jerk over the last second of the "
+                         "approach; detached: the approach pulled the target off its stem (damage); branch "
+                         "contacts: physics steps (600 Hz) touching a branch or stem.")
         for r in (r for r in metrics["results"] if r["scenario"] == name):
             label = metrics["controllers"][r["controller"]]["label"]
             if r["not_applicable"]:
-                lines.append(f"| {label} | 0 | n/a | n/a | n/a | n/a |")
+                lines.append(f"| {label} | 0 | n/a | n/a | n/a | n/a |" + (" n/a | n/a |" if mj else ""))
                 continue
             lines.append(f"| {label} | {r['trials']} | {_f(r['success_rate'])}{_ci(*r['success_ci95'])} | "
                          f"{_f(r['mean_cycle_s'])}{_ci(*r['cycle_ci95'])} | "
-                         f"{_f(r['steady_rms_px'])}{_ci(*r['steady_rms_ci95'])} | {_f(r['jerk_m_s3'])} |")
+                         f"{_f(r['steady_rms_px'])}{_ci(*r['steady_rms_ci95'])} | {_f(r['jerk_m_s3'])} |"
+                         + (f" {_f(r.get('detached_rate'))} | {_f(r.get('branch_contacts'))} |" if mj else ""))
         na_rows = [r for r in metrics["results"] if r["scenario"] == name and r["not_applicable"]]
         if na_rows:
             lines += ["", "Not applicable: " + "; ".join(f"{r['controller']} ({r['not_applicable']})"
@@ -535,5 +564,5 @@ def default_workers() -> int:
     return max(1, min(os.cpu_count() or 1, 8))
 
 
-__all__ = ["BenchPlan", "BenchRow", "BenchmarkResult", "bench_config", "field_claim", "parse_names",
+__all__ = ["BenchPlan", "BenchRow", "BenchmarkResult", "bench_config", "bench_task", "field_claim", "parse_names",
            "render_report", "run_bench_trial", "run_benchmark", "summarize", "verdicts", "write_plots"]

@@ -23,7 +23,7 @@ Rates: cameras and controller at ``camera_hz`` (default 30 Hz, the seeds' slowes
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -61,6 +61,7 @@ from harvest_servo.safety.limits import TwistLimits
 from harvest_servo.safety.servo_safety import build_safety_stage
 from harvest_servo.safety.singularity import camera_jacobian
 from harvest_servo.safety.stage import SafetyStage
+from harvest_servo.stages.controller import Controller
 from harvest_servo.stages.records import (
     Command,
     JointCommand,
@@ -97,23 +98,25 @@ def approach_perception(perception: str, acquire_near_px: tuple[float, float]) -
     return {HAND: detector(), FIXED: TargetTracker(detector(), acquire_near_px=acquire_near_px)}
 
 
-def approach_stages(setup: MjCitrusSetup, cfg: RunConfig, distance: DistanceProvider | None = None
-                    ) -> tuple[CitrusEstimator, StopWhenHalted, SafetyStage]:
+def approach_stages(setup: MjCitrusSetup, cfg: RunConfig, distance: DistanceProvider | None = None,
+                    controller: Controller | None = None) -> tuple[CitrusEstimator, StopWhenHalted, SafetyStage]:
     """The approach's estimator (the fixed camera localising by size), controller (rotate-then-translate with the
     configuration's gains, halting at the IR switch, ending the episode there) and safety stage (the
     configuration's limits, at most the library's 0.5 m/s and 1 rad/s on a real arm, and the completed safety
     parts it configures: the Panda's camera Jacobian for the singularity rule, ``distance`` (e.g.
-    :class:`~harvest_servo.worlds.mj.distance.MjDistance`) for the collision rule)."""
+    :class:`~harvest_servo.worlds.mj.distance.MjDistance`) for the collision rule). ``controller``: another law in
+    place of rotate-then-translate (it must halt at the IR switch itself; default ``None``: rotate-then-translate)."""
     cam = setup.hand_camera
     switching = replace(to_switching(cfg), halt_on_proximity=True)
     estimator = CitrusEstimator(cam, CITRUS, 1, fixed_camera=(setup.fixed_camera, setup.fixed_pose),
                                 depth_range_m=tuple(cfg.estimator.depth_range_m))
-    controller = StopWhenHalted(RotateThenTranslate(cam, to_robust_gains(cfg), switching, 1))
+    inner = RotateThenTranslate(cam, to_robust_gains(cfg), switching, 1) if controller is None else controller
+    stop = StopWhenHalted(inner)  # type: ignore[arg-type]
     lim = cfg.safety
     safety = build_safety_stage(TwistLimits(v_max=min(lim.v_max_m_s, 0.5), w_max=min(lim.w_max_rad_s, 1.0),
                                             timeout_s=lim.timeout_s), lim,
                                 jacobian=camera_jacobian(panda(), PANDA_CAM_IN_FLANGE), distance=distance)
-    return estimator, controller, safety
+    return estimator, stop, safety
 
 
 def scene_distance(world: MjCitrusWorld, cfg: RunConfig) -> MjDistance | None:
@@ -132,7 +135,8 @@ class CitrusSimulation:
     one episode (s), the camera / controller rate and the physics rate (Hz; a multiple of the camera rate), the
     run configuration supplying gains, switching and limits, whether to render RGB for the video and the log, and
     the two cameras (default the seed's (58), 320x240 px) and the approach's detector (``perception``: one of
-    :data:`PERCEPTIONS`)."""
+    :data:`PERCEPTIONS`); ``controller``: a factory ``(setup, config) -> controller`` of another law for every
+    episode (default ``None``: rotate-then-translate, :func:`approach_stages`)."""
 
     grove: GroveParams = GroveParams()
     targets: tuple[int, ...] | None = None
@@ -146,6 +150,7 @@ class CitrusSimulation:
     hand_camera: PinholeCamera = MEHTA_CIH
     fixed_camera: PinholeCamera = MEHTA_FIXED
     perception: str = "segmentation"
+    controller: Callable[[MjCitrusSetup, RunConfig], Controller] | None = None
 
     def __post_init__(self) -> None:
         require_option("perception", self.perception, PERCEPTIONS)
@@ -262,7 +267,8 @@ def _episode(sim: CitrusSimulation, setup: MjCitrusSetup, world: MjCitrusWorld, 
     u = setup.fixed_camera.project(setup.fixed_pose.apply_inverse(rest[None]))[0][0]
     perception = approach_perception(sim.perception, (float(u[0]), float(u[1])))
     cam = setup.hand_camera
-    estimator, controller, safety = approach_stages(setup, cfg, scene_distance(world, cfg))
+    law = sim.controller(setup, cfg) if sim.controller is not None else None
+    estimator, controller, safety = approach_stages(setup, cfg, scene_distance(world, cfg), law)
     robot = ArmTwistRobot(ArmCameraWorld(panda(), q0, PANDA_CAM_IN_FLANGE, period))
     rec = _Recorder([hand, fixed], sim.video)
     timing = Timing(1.0 / sim.physics_hz, period, sim.duration_s)
