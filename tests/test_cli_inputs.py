@@ -40,7 +40,7 @@ def _tiny_png() -> str:
 
 
 #: valid examples of required positional arguments (by dest) and required options (by flag)
-POSITIONAL = {"config": "visp-4pts", "files": _tiny_png()}
+POSITIONAL = {"config": "visp-4pts", "files": _tiny_png(), "bag": _tiny_png()}
 REQUIRED = {"--cycle-time": "3", "--trials": "2", "--param": "controller.ibvs.lambda_=0.5,1"}
 
 

@@ -14,8 +14,9 @@ MuJoCo citrus world (rendered cameras, a Panda driven by the received twists) in
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from harvest_servo.cli.inputs import CliInputError, OutputDirType, add_number
+from harvest_servo.cli.inputs import CliInputError, OutputDirType, add_number, staged_output
 
 ENCODINGS = ("rgb8", "bgr8")
 
@@ -95,9 +96,19 @@ def _replay(ns: argparse.Namespace) -> int:
 def _export(ns: argparse.Namespace) -> int:
     from harvest_servo.ros.bag import export_calibration
 
-    res = export_calibration(_bag(ns), ns.out, image_topic_name=ns.image_topic, base_frame=ns.base,
-                             flange_frame=ns.flange, every=int(ns.every), max_images=ns.max_images)
-    print(f"{res.written} images with poses ({res.skipped} without a tf at their stamp) -> {res.poses_path}")
+    bag = _bag(ns)
+    with staged_output("--out", ns.out) as tmp:  # an unwritable --out fails before the bag is read
+        try:
+            res = export_calibration(bag, tmp, image_topic_name=ns.image_topic, base_frame=ns.base,
+                                     flange_frame=ns.flange, every=int(ns.every), max_images=ns.max_images)
+        except (UnicodeDecodeError, ValueError, OSError) as exc:
+            raise CliInputError(f"argument BAG: {bag!r} is not a readable rosbag ({type(exc).__name__})") from exc
+        except Exception as exc:  # rosbag's own exceptions (ROSBagException, ...) without importing rosbag here
+            if type(exc).__module__.startswith("rosbag"):
+                raise CliInputError(f"argument BAG: {bag!r} is not a readable rosbag ({exc})") from exc
+            raise
+    poses = Path(ns.out) / Path(res.poses_path).name
+    print(f"{res.written} images with poses ({res.skipped} without a tf at their stamp) -> {poses}")
     return 0 if res.written else 1
 
 
