@@ -63,6 +63,7 @@ from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.control.dual_camera_ibvs import DualCameraIbvs, DualCameraIbvsConfig, IbvsStatus
 from harvest_servo.control.error_compensation import CumulativeErrorCompensation
 from harvest_servo.control.fruit_ibvs import rotation_error
+from harvest_servo.control.fruit_inputs import FruitInputs, mehta_error_buffers
 from harvest_servo.control.rotate_then_translate import SwitchingConfig
 from harvest_servo.errors import InvalidMeasurementError, InvalidParameterError, require_positive, require_range
 from harvest_servo.geometry.se3 import SE3
@@ -302,39 +303,22 @@ class DualCameraCitrus:
     def step(self, estimate: FruitEstimate, robot: RobotState, t: float, dt: float) -> Command:
         require_positive("dt", dt)
         B = self.batch
-        R_all = np.asarray(robot.camera_pose.R, float).reshape(-1, 3, 3)
-        c_all = np.asarray(robot.camera_pose.t, float).reshape(-1, 3)
-        m_all = np.asarray(estimate.position_m, float).reshape(-1, 3)
-        p_all = np.asarray(estimate.image_px, float).reshape(-1, 2)
-        z_all = np.asarray(estimate.depth_m, float).reshape(-1)
-        val_all = np.asarray(estimate.image_valid, bool).reshape(-1)
-        prox_all = np.asarray(robot.proximity, bool).reshape(-1)
-        stamp_all = np.asarray(estimate.stamp_s, float).reshape(-1)
+        inputs = FruitInputs(estimate, robot, timing=True)
         v = np.zeros((B, 3))
         status = np.zeros(B, int)
-        e_w = np.zeros((B, 3))
-        e_v1 = np.full((B, 2), np.nan)
-        e_v2 = np.full(B, np.nan)
-
-        def pick(a: np.ndarray, b: int) -> np.ndarray:
-            return a[b] if a.shape[0] > 1 else a[0]
-
+        e_w, e_v1, e_v2 = mehta_error_buffers(B)
         for b, tr in enumerate(self._trials):
-            R, c = pick(R_all, b), pick(c_all, b)
-            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(c))):
+            # m_hat: the fixed-camera estimate in the camera frame
+            R, c, m_hat, px_raw, z_hat, valid, prox = trial = inputs.trial(b)
+            if not trial.pose_finite:
                 status[b] = int(Status.NON_FINITE)
                 continue
-            prox = bool(pick(prox_all, b))
             # the IR switch halts (switching.halt_on_proximity) and always ends the approach (the grasp trigger)
             if tr.stage is CitrusEventStage.REACHED or (prox and (self.switching.halt_on_proximity or tr.stage in (
                     CitrusEventStage.APPROACH, CitrusEventStage.HOLD))):
                 tr.stage = CitrusEventStage.REACHED
                 status[b] = int(Status.HALTED)
                 continue
-            m_hat = pick(m_all, b)  # the fixed-camera estimate in the camera frame
-            px_raw = pick(p_all, b)
-            valid = bool(pick(val_all, b))
-            z_hat = float(pick(z_all, b))
             px = _pixel(px_raw) if valid else None
             if (valid and (px is None or not math.isfinite(z_hat))) or np.any(np.isinf(m_hat)) or (
                     tr.stage is not CitrusEventStage.START and not np.all(np.isfinite(m_hat))):
@@ -363,7 +347,7 @@ class DualCameraCitrus:
                         tr.arrived_at = t
                         tr.last_px = None
             elif tr.stage is CitrusEventStage.SETTLE:
-                stamp = float(pick(stamp_all, b))
+                stamp = inputs.stamp(b)
                 if self._capture_ready(tr, t, stamp, px):
                     tr.last_stamp = stamp
                     st = self._iterate(tr, px, z_hat, R, c, t)

@@ -51,6 +51,7 @@ import numpy as np
 from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.control.adaptive_gain import AdaptiveGain, as_gain
 from harvest_servo.control.classic_ibvs import InteractionType, pseudo_inverse, select_interaction_matrix
+from harvest_servo.control.fruit_inputs import FruitInputs, mehta_error_buffers
 from harvest_servo.control.point_features import VISP_MIN_DEPTH_M, interaction_matrix
 from harvest_servo.control.rotate_then_translate import SwitchingConfig
 from harvest_servo.errors import require_positive, require_range
@@ -156,34 +157,21 @@ class FruitServoBase:
     def step(self, estimate: FruitEstimate, robot: RobotState, t: float, dt: float) -> Command:
         B = self.batch
         require_positive("dt", dt)
-        R_all = np.asarray(robot.camera_pose.R, float).reshape(-1, 3, 3)
-        c_all = np.asarray(robot.camera_pose.t, float).reshape(-1, 3)
-        m_all = np.asarray(estimate.position_m, float).reshape(-1, 3)
-        p_all = np.asarray(estimate.image_px, float).reshape(-1, 2)
-        z_all = np.asarray(estimate.depth_m, float).reshape(-1)
-        val_all = np.asarray(estimate.image_valid, bool).reshape(-1)
-        prox_all = np.asarray(robot.proximity, bool).reshape(-1)
+        inputs = FruitInputs(estimate, robot)
         v = np.zeros((B, 3))
         w = np.zeros((B, 3))
         status = np.zeros(B, int)
-        e_w = np.zeros((B, 3))
-        e_v1 = np.full((B, 2), np.nan)
-        e_v2 = np.full(B, np.nan)
-
-        def pick(a: np.ndarray, b: int) -> np.ndarray:
-            return a[b] if a.shape[0] > 1 else a[0]
-
+        e_w, e_v1, e_v2 = mehta_error_buffers(B)
         for b in range(B):
-            R, c = pick(R_all, b), pick(c_all, b)
-            if not (np.all(np.isfinite(R)) and np.all(np.isfinite(c))):
+            trial = inputs.trial(b)
+            if not trial.pose_finite:
                 status[b] = int(Status.NON_FINITE)
                 continue
-            if self._phase[b] == _REACHED or (bool(pick(prox_all, b)) and self.cfg.halt_on_proximity):
+            if self._phase[b] == _REACHED or (trial.proximity and self.cfg.halt_on_proximity):
                 self._phase[b] = _REACHED
                 status[b] = int(Status.HALTED)
                 continue
-            X, src, invalid = self._position(pick(m_all, b), pick(p_all, b), float(pick(z_all, b)),
-                                             bool(pick(val_all, b)))
+            X, src, invalid = self._position(trial.position_m, trial.image_px, trial.depth_m, trial.image_valid)
             if invalid:
                 status[b] = int(Status.INVALID_ESTIMATE)
                 continue

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harvest_servo.cameras.pinhole import PinholeCamera
+from harvest_servo.control.fruit_inputs import FruitInputs, TrialInput, mehta_error_buffers
 from harvest_servo.control.rotate_then_translate import SwitchingConfig
 from harvest_servo.errors import InvalidMeasurementError, require_positive, require_range
 from harvest_servo.estimation.sway_predictor import SwayModel, SwayPredictor
@@ -193,29 +194,13 @@ class PredictiveRobustController:
     def step(self, estimate: FruitEstimate, robot: RobotState, t: float, dt: float) -> Command:
         B = self.batch
         T = require_positive("dt", dt)
-        R_all = np.asarray(robot.camera_pose.R, float).reshape(-1, 3, 3)
-        c_all = np.asarray(robot.camera_pose.t, float).reshape(-1, 3)
-        m_hat = np.asarray(estimate.position_m, float).reshape(-1, 3)
-        p_px = np.asarray(estimate.image_px, float).reshape(-1, 2)
-        z_hat = np.asarray(estimate.depth_m, float).reshape(-1)
-        valid = np.asarray(estimate.image_valid, bool).reshape(-1)
-        est_status = np.asarray(estimate.status).reshape(-1)
-        stamp = np.asarray(estimate.stamp_s, float).reshape(-1)
-        prox = np.asarray(robot.proximity, bool).reshape(-1)
+        inputs = FruitInputs(estimate, robot, timing=True)
         v = np.zeros((B, 3))
         w = np.zeros((B, 3))
         status = np.zeros(B, int)
-        e_w = np.zeros((B, 3))
-        e_v1 = np.full((B, 2), np.nan)
-        e_v2 = np.full(B, np.nan)
-
-        def pick(a: np.ndarray, b: int) -> np.ndarray:
-            return a[b] if a.shape[0] > 1 else a[0]
-
+        e_w, e_v1, e_v2 = mehta_error_buffers(B)
         for b, tr in enumerate(self.trials):
-            out = self._step_one(tr, pick(R_all, b), pick(c_all, b), pick(m_hat, b), pick(p_px, b),
-                                 float(pick(z_hat, b)), bool(pick(valid, b)), int(pick(est_status, b)),
-                                 float(pick(stamp, b)), bool(pick(prox, b)), t, T)
+            out = self._step_one(tr, inputs.trial(b), inputs.status(b), inputs.stamp(b), t, T)
             v[b], w[b], status[b], e_w[b], e_v1[b], e_v2[b] = out
         errors = {"e_w": e_w, "e_v1": e_v1, "e_v2": e_v2}
         return Command(CommandKind.TWIST, status, twist=Twist(v, w, self.frame), phase=self.phase, errors=errors)
@@ -232,13 +217,13 @@ class PredictiveRobustController:
         X = np.array([(p[0] - cam.u0) / cam.fx * z, (p[1] - cam.v0) / cam.fy * z, z])
         return R @ X + c
 
-    def _step_one(self, tr: _Trial, R: np.ndarray, c: np.ndarray, m_cih: np.ndarray, p: np.ndarray, z: float,
-                  valid: bool, est_status: int, stamp: float, prox: bool, t: float, T: float
+    def _step_one(self, tr: _Trial, trial: TrialInput, est_status: int, stamp: float, t: float, T: float
                   ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray, float]:
         g, cfg, cam = self.gains, self.cfg, self.cam
+        R, c, m_cih, p, z, valid, prox = trial
         zero = np.zeros(3)
         nan2 = np.full(2, np.nan)
-        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(c))):
+        if not trial.pose_finite:
             return zero, zero, int(Status.NON_FINITE), zero, nan2, math.nan
         invalid = False
         # the fixed camera's estimate, in the base frame (the estimator expressed it with this same pose)

@@ -18,6 +18,7 @@ Each draws from its own generator (encoder noise once per robot-state read, in t
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -48,18 +49,31 @@ def _need_world(stages: Stages, kind: str) -> Any:
     return stages.world
 
 
+class _ActuatorFault:
+    """Base of the actuator faults: the world realises ``transform()(command)`` of each joint command."""
+
+    stage: ClassVar[FaultStage] = FaultStage.ACTUATOR
+    kind: ClassVar[str] = "actuator_fault"
+
+    def transform(self) -> Callable[[JointCommand], JointCommand]:
+        """A fresh transform of the joint commands (its state, if any, is this run's)."""
+        raise NotImplementedError
+
+    def apply(self, stages: Stages, rng: np.random.Generator) -> Stages:
+        return dataclasses.replace(stages, world=ActuatedWorld(_need_world(stages, self.kind), self.transform()))
+
+
 @dataclass(frozen=True)
-class ActuatorDeadband:
+class ActuatorDeadband(_ActuatorFault):
     """Joint commands smaller than ``threshold`` ([0, 1e3], the joint's units) are not realised."""
 
     threshold: float
-    stage: ClassVar[FaultStage] = FaultStage.ACTUATOR
     kind: ClassVar[str] = "actuator_deadband"
 
     def __post_init__(self) -> None:
         require_range("threshold", self.threshold, 0.0, 1e3)
 
-    def apply(self, stages: Stages, rng: np.random.Generator) -> Stages:
+    def transform(self) -> Callable[[JointCommand], JointCommand]:
         held: list[np.ndarray] = []
 
         def transform(cmd: JointCommand) -> JointCommand:
@@ -75,28 +89,27 @@ class ActuatorDeadband:
                 out = dataclasses.replace(out, position=q)
             return out
 
-        return dataclasses.replace(stages, world=ActuatedWorld(_need_world(stages, self.kind), transform))
+        return transform
 
 
 @dataclass(frozen=True)
-class ActuatorSaturation:
+class ActuatorSaturation(_ActuatorFault):
     """Each joint velocity clipped to ``[-limit, limit]`` (``limit`` in (0, 1e3], the joint's units)."""
 
     limit: float
-    stage: ClassVar[FaultStage] = FaultStage.ACTUATOR
     kind: ClassVar[str] = "actuator_saturation"
 
     def __post_init__(self) -> None:
         require_range("limit", self.limit, 0.0, 1e3, lo_open=True)
 
-    def apply(self, stages: Stages, rng: np.random.Generator) -> Stages:
+    def transform(self) -> Callable[[JointCommand], JointCommand]:
         def transform(cmd: JointCommand) -> JointCommand:
             if cmd.velocity is None:
                 return cmd
             v = np.asarray(cmd.velocity, float)
             return dataclasses.replace(cmd, velocity=np.clip(v, -self.limit, self.limit))
 
-        return dataclasses.replace(stages, world=ActuatedWorld(_need_world(stages, self.kind), transform))
+        return transform
 
 
 class _EncoderBody(Delegate):

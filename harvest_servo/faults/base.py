@@ -11,7 +11,7 @@ generator, so that adding a fault does not change the draws of the other stages.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any, Protocol
@@ -64,6 +64,10 @@ class Stages:
         cams = list(self.cameras)
         cams[self.camera_index(name, fault)] = camera
         return dataclasses.replace(self, cameras=tuple(cams))
+
+    def wrap_camera(self, name: str, fault: str, wrap: Callable[[Camera], Camera]) -> Stages:
+        """The stages with camera ``name`` replaced by ``wrap(camera)``."""
+        return self.with_camera(name, fault, wrap(self.cameras[self.camera_index(name, fault)]))
 
     def with_perception(self, name: str, fault: str, perception: Perception) -> Stages:
         self.camera_index(name, fault)

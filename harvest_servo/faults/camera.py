@@ -86,8 +86,7 @@ class FrozenFrames:
             raise InvalidParameterError(f"length_frames = {self.length_frames!r} must be an integer in [1, 1e6]")
 
     def apply(self, stages: Stages, rng: np.random.Generator) -> Stages:
-        cam = stages.cameras[stages.camera_index(self.camera, self.kind)]
-        return stages.with_camera(self.camera, self.kind, FrozenCamera(cam, self, rng))
+        return stages.wrap_camera(self.camera, self.kind, lambda cam: FrozenCamera(cam, self, rng))
 
 
 # --- latency -----------------------------------------------------------------------------------------------------
@@ -180,8 +179,7 @@ class CameraLatency:
         if stages.estimator is None:
             raise FaultNotApplicableError(f"{self.kind} needs the estimator stage (frames wait there for their "
                                           "arrival)")
-        cam = stages.cameras[stages.camera_index(self.camera, self.kind)]
-        out = stages.with_camera(self.camera, self.kind, DelayedCamera(cam, self, rng))
+        out = stages.wrap_camera(self.camera, self.kind, lambda cam: DelayedCamera(cam, self, rng))
         return dataclasses.replace(out, estimator=ArrivalOrder(stages.estimator, self.camera, self.drop_older))
 
 
@@ -231,14 +229,17 @@ class CalibrationOffset:
         return SE3(exp_so3(np.asarray(self.rotation_rad, float)) @ np.asarray(believed.R, float),
                    np.asarray(believed.t, float) + np.asarray(self.translation_m, float))
 
-    def apply(self, stages: Stages, rng: np.random.Generator) -> Stages:
-        cam = stages.cameras[stages.camera_index(self.camera, self.kind)]
+    def true_camera(self, cam: Camera) -> Camera:
+        """``cam`` observing from its true pose (a camera with a ``pose`` field) or reporting through the believed
+        calibration (a localiser)."""
         pose = getattr(cam, "pose", None)
         if isinstance(pose, SE3) and dataclasses.is_dataclass(cam) and not isinstance(cam, type):
-            return stages.with_camera(self.camera, self.kind, replace(cam, pose=self.true_pose(pose)))  # type: ignore[type-var]
+            return replace(cam, pose=self.true_pose(pose))  # type: ignore[type-var]
         believed = self.believed_pose if self.believed_pose is not None else SE3.identity()
-        return stages.with_camera(self.camera, self.kind,
-                                  _MisreportedLocaliser(cam, believed, self.true_pose(believed)))
+        return _MisreportedLocaliser(cam, believed, self.true_pose(believed))
+
+    def apply(self, stages: Stages, rng: np.random.Generator) -> Stages:
+        return stages.wrap_camera(self.camera, self.kind, self.true_camera)
 
 
 __all__ = ["ARRIVAL_TOLERANCE_S", "ArrivalOrder", "CalibrationOffset", "CameraLatency", "DelayedCamera",

@@ -142,6 +142,20 @@ class DropoutBursts(_DetectionFault):
         return tuple(drop(d, missing) for d in dets)
 
 
+def _displace(dets: tuple[Detection, ...], rng: np.random.Generator, probability: float, distance_px: float,
+              tag: str) -> list[tuple[np.ndarray, Detection]]:
+    """``(hit, moved)`` per detection: ``hit`` its valid trials drawn with ``probability``, ``moved`` the detection
+    with those trials' centroids moved ``distance_px`` in a uniformly random direction (``extra[tag]`` = ``hit``).
+    Draws per detection, in order: the hits, then the directions."""
+    out = []
+    for d in dets:
+        shape = np.shape(d.valid)
+        hit = (rng.random(shape) < probability) & np.asarray(d.valid, bool)
+        delta = distance_px * unit_directions(rng, shape)
+        out.append((hit, shift(d, hit, delta, tag)))
+    return out
+
+
 @dataclass(frozen=True)
 class PixelOutliers(_DetectionFault):
     """A valid detection's centroid moved by ``magnitude_px`` ((0, 1e5] px) with ``probability`` in [0, 1]."""
@@ -158,13 +172,7 @@ class PixelOutliers(_DetectionFault):
 
     def change(self, frame: Frame, dets: tuple[Detection, ...], rng: np.random.Generator,
                state: object) -> tuple[Detection, ...]:
-        out = []
-        for d in dets:
-            shape = np.shape(d.valid)
-            hit = (rng.random(shape) < self.probability) & np.asarray(d.valid, bool)
-            delta = self.magnitude_px * unit_directions(rng, shape)
-            out.append(shift(d, hit, delta, self.tag))
-        return tuple(out)
+        return tuple(moved for _, moved in _displace(dets, rng, self.probability, self.magnitude_px, self.tag))
 
 
 @dataclass(frozen=True)
@@ -184,14 +192,8 @@ class WrongTarget(_DetectionFault):
 
     def change(self, frame: Frame, dets: tuple[Detection, ...], rng: np.random.Generator,
                state: object) -> tuple[Detection, ...]:
-        out = []
-        for d in dets:
-            shape = np.shape(d.valid)
-            hit = (rng.random(shape) < self.probability) & np.asarray(d.valid, bool)
-            delta = self.offset_px * unit_directions(rng, shape)
-            moved = shift(d, hit, delta, self.tag)
-            out.append(replace(moved, fruit_id=-1) if hit.any() else moved)
-        return tuple(out)
+        return tuple(replace(moved, fruit_id=-1) if hit.any() else moved
+                     for hit, moved in _displace(dets, rng, self.probability, self.offset_px, self.tag))
 
 
 @dataclass(frozen=True)
