@@ -101,12 +101,36 @@ class VispSceneSection(Section):
     desired_translation_mm: Vec3mm = (0.0, 0.0, 750.0)
 
 
+class ObstacleSection(Section):
+    """A static branch of the scene as a capsule in the base frame: the segment ``from_mm`` -> ``to_mm`` (mm) and
+    its radius ``radius_mm`` (mm; ``from_mm == to_mm`` is a sphere). Monitored by the collision rule
+    (``safety.collision_decelerate_m``) in the kinematic citrus world."""
+
+    from_mm: Vec3mm
+    to_mm: Vec3mm
+    radius_mm: float = Field(gt=0.0, le=10_000.0)
+
+
+class CollisionGeometrySection(Section):
+    """The capsule model the kinematic citrus world's collision provider measures (only read when
+    ``safety.collision_decelerate_m`` is set): the fruit's stem radius (mm; the stem runs from the pendulum's pivot to
+    the fruit centre), the robot's sphere at the hand camera (mm), the Panda's link capsules (mm) and the distance
+    beyond which an obstacle reads as none (mm)."""
+
+    stem_radius_mm: float = Field(3.0, ge=0.0, le=1000.0)
+    camera_radius_mm: float = Field(40.0, ge=0.0, le=1000.0)
+    link_radius_mm: float = Field(60.0, ge=0.0, le=1000.0)
+    cutoff_mm: float = Field(1000.0, gt=0.0, le=POS_MM)
+
+
 class WorldSection(Section):
     """What is true: the world kind, the fruit (geometry, rest position and motion) and the scene seed.
 
     ``fruit_position_mm`` is the fruit centre at rest in the base frame (seed (52): 500, 400, 2500 mm);
     ``estimate_position_mm`` the fixed camera's estimate of it, used when ``estimator.fixed_camera_source`` is
-    ``seed_bias`` (seed (52): 510, 392, 2650 mm). ``xi`` is the hand camera's partial-detection depth ratio."""
+    ``seed_bias`` (seed (52): 510, 392, 2650 mm). ``xi`` is the hand camera's partial-detection depth ratio.
+    ``obstacles``: static branch capsules (at most 256) and ``collision_geometry`` the capsule model, both for the
+    collision rule (``safety.collision_decelerate_m``; unused otherwise)."""
 
     kind: WorldKind = "citrus_kinematic"
     fruit: FruitSection = FruitSection()
@@ -116,6 +140,8 @@ class WorldSection(Section):
     xi: float = Field(1.0, gt=0.0, le=10.0)
     visp: VispSceneSection = VispSceneSection()
     scene_seed: Int = Field(0, ge=0, le=2**63 - 1)
+    obstacles: tuple[ObstacleSection, ...] = Field((), max_length=256)
+    collision_geometry: CollisionGeometrySection = CollisionGeometrySection()
 
 
 # --- robot ---------------------------------------------------------------------------------------------------------
@@ -306,8 +332,9 @@ class SafetySection(Section):
     """Twist limits (:class:`TwistLimits`, SI): speed (m/s), angular rate (rad/s), halt decelerations, staleness.
 
     The completed safety (:mod:`harvest_servo.safety.servo_safety`; each part off, ``None``, by default so the
-    presets' numbers are unchanged): twist acceleration limits (m/s^2, rad/s^2); the singularity rule on the arm
-    Jacobian's condition number (decelerate above ``singularity_lower``, halt at ``singularity_hard_stop``;
+    presets' numbers are unchanged): twist acceleration limits (m/s^2, rad/s^2); a joint acceleration limit
+    (``joint_accel_max_rad_s2``, rad/s^2, every joint, on the arm's joint-rate commands); the singularity rule on
+    the arm Jacobian's condition number (decelerate above ``singularity_lower``, halt at ``singularity_hard_stop``;
     ``singularity_leaving_multiplier`` ``None`` lets a twist that moves away go unscaled, MoveIt uses 2); the
     collision rule (decelerate below ``collision_decelerate_m``, halt at ``collision_halt_m``, m); feature loss
     (hold ``feature_hold_s``, then back off at ``feature_backoff_speed_m_s`` for up to
@@ -320,6 +347,7 @@ class SafetySection(Section):
     timeout_s: float = Field(0.5, gt=0.0, le=3600.0)
     v_accel_max_m_s2: float | None = Field(None, gt=0.0, le=1e4)
     w_accel_max_rad_s2: float | None = Field(None, gt=0.0, le=1e4)
+    joint_accel_max_rad_s2: float | None = Field(None, gt=0.0, le=1e4)
     singularity_lower: float | None = Field(None, ge=1.0, le=1e12)
     singularity_hard_stop: float = Field(30.0, ge=1.0, le=1e12)
     singularity_leaving_multiplier: float | None = Field(None, ge=1.0, le=1e12)

@@ -56,11 +56,14 @@ from harvest_servo.logs.runlog import (
 from harvest_servo.robots.chain import KinematicChain
 from harvest_servo.robots.panda import panda
 from harvest_servo.runs.result import RunResult
+from harvest_servo.safety.acceleration import JointAccelerationLimits
+from harvest_servo.safety.collision import ChainCapsules
 from harvest_servo.safety.servo_safety import build_safety_stage, completed_safety_configured
 from harvest_servo.safety.singularity import camera_jacobian
 from harvest_servo.scenarios.citrus import citrus_runner
 from harvest_servo.stages.records import Command, JointCommand, Phase, RobotState, Status
 from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
+from harvest_servo.worlds.citrus_collision import CitrusSceneDistance, camera_sphere, obstacle_capsules
 from harvest_servo.worlds.citrus_metrics import citrus_trace_metrics
 from harvest_servo.worlds.citrus_recorder import CitrusTraceRecorder, Trace
 from harvest_servo.worlds.citrus_world import CitrusWorld
@@ -203,6 +206,19 @@ def _dual_camera(cfg: RunConfig, cam: Any, switching: Any, batch: int, limits: A
                             limits=limits)
 
 
+def _scene_distance(cfg: RunConfig, world: CitrusWorld, arm_body: Any) -> CitrusSceneDistance | None:
+    """The collision rule's distance provider when ``safety.collision_decelerate_m`` is set: the fruit's stem and
+    ``world.obstacles`` against the camera sphere (free flyer) or the Panda's link capsules plus the camera sphere,
+    radii of ``world.collision_geometry`` (mm -> m)."""
+    if cfg.safety.collision_decelerate_m is None:
+        return None
+    g = cfg.world.collision_geometry
+    sphere = camera_sphere(g.camera_radius_mm / 1000.0)
+    robot: Any = sphere if arm_body is None else ChainCapsules(arm_body.arm.chain, g.link_radius_mm / 1000.0, sphere)
+    return CitrusSceneDistance(world, robot, obstacle_capsules(cfg.world.obstacles), g.stem_radius_mm / 1000.0,
+                               g.cutoff_mm / 1000.0)
+
+
 def citrus_faults(cfg: RunConfig) -> tuple[Any, ...]:
     """The fault models of ``cfg.faults`` for the citrus runner (:mod:`harvest_servo.faults`); a fault that cannot
     act in this world raises :class:`ConfigKeyError` naming ``faults[i].kind`` (or ``faults[i].camera``)."""
@@ -260,10 +276,19 @@ def run_citrus_config(cfg: RunConfig, *, log: bool = True, progress: bool = Fals
         runner.controller = _fruit_baseline(cfg, cam, switching, scene.batch, limits)
     elif cfg.controller.kind == "dual_camera_citrus":  # Wang's discrete dual-camera IBVS on the free flyer
         runner.controller = _dual_camera(cfg, cam, switching, scene.batch, limits)
-    if completed_safety_configured(cfg.safety):  # the kinematic world has no scene to monitor: no distance
+    distance = _scene_distance(cfg, runner.world, kw.get("body"))
+    if completed_safety_configured(cfg.safety) or cfg.safety.joint_accel_max_rad_s2 is not None:
         runner.safety = build_safety_stage(limits, cfg.safety, jacobian=None if chain is None
-                                           else camera_jacobian(chain, cam_in_flange))
+                                           else camera_jacobian(chain, cam_in_flange), distance=distance)
+        if cfg.safety.joint_accel_max_rad_s2 is not None:
+            if chain is None:
+                raise ConfigKeyError([("safety.joint_accel_max_rad_s2", "is set but the free flyer has no joints; "
+                                                                        "unset it or use robot.kind = panda")])
+            runner.safety.joint_acceleration = JointAccelerationLimits(
+                np.full(chain.n, float(cfg.safety.joint_accel_max_rad_s2)))
     runner = with_faults(runner, citrus_faults(cfg), cfg.seed)
+    if distance is not None:  # a fault (a gust) may have replaced the world: read the truth of the one stepped
+        distance.bind(runner.world)
     summary = runner.run(np.random.default_rng(cfg.seed), progress=progress)
     trace = summary.record
     m: dict[str, Any] = {"world": cfg.world.kind, "robot": cfg.robot.kind, "controller": cfg.controller.kind,

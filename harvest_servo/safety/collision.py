@@ -227,24 +227,31 @@ class CapsuleDistance:
         return Proximity(dist, normal, point)
 
     def _fill(self, robot: RobotState, B: int, dist: np.ndarray, normal: np.ndarray, point: np.ndarray) -> None:
-        sc = self.scene
         for b in range(B):
-            rob = self.robot(robot, b)
-            if len(rob) == 0:
-                continue
-            d, pa, _ = capsule_distance(rob.start[:, None], rob.end[:, None], rob.radius[:, None],
-                                         sc.start[None], sc.end[None], sc.radius[None])
-            k = int(np.argmin(d))
-            i, j = np.unravel_index(k, d.shape)
-            if not d[i, j] <= self.cutoff_m:
-                continue
-            ca, cb = closest_points_segments(rob.start[i], rob.end[i], sc.start[j], sc.end[j])
-            axis = ca - cb
-            nn = float(np.linalg.norm(axis))
-            dist[b] = float(d[i, j])
-            normal[b] = axis / nn if nn > 0 else np.array([0.0, 0.0, 1.0])
-            point[b] = pa[i, j]
-            self.last_obstacle[b] = sc.names[j]
+            near = nearest_capsule_pair(self.robot(robot, b), self.scene, self.cutoff_m)
+            if near is not None:
+                dist[b], normal[b], point[b], self.last_obstacle[b] = near
+
+
+def nearest_capsule_pair(rob: CapsuleSet, scene: CapsuleSet, cutoff_m: float
+                         ) -> tuple[float, np.ndarray, np.ndarray, str] | None:
+    """The nearest pair of a robot's capsules and a scene's: ``(d (m), normal (3,) obstacle -> robot, the robot's
+    witness point (3,), the obstacle's name)``, or ``None`` when either set is empty or the pair is farther than
+    ``cutoff_m`` (what :class:`CapsuleDistance` computes per trial; for providers whose scene changes per trial or
+    per tick, e.g. :class:`harvest_servo.worlds.citrus_collision.CitrusSceneDistance`)."""
+    if len(rob) == 0 or len(scene) == 0:
+        return None
+    sc = scene
+    d, pa, _ = capsule_distance(rob.start[:, None], rob.end[:, None], rob.radius[:, None],
+                                 sc.start[None], sc.end[None], sc.radius[None])
+    k = int(np.argmin(d))
+    i, j = np.unravel_index(k, d.shape)
+    if not d[i, j] <= cutoff_m:
+        return None
+    ca, cb = closest_points_segments(rob.start[i], rob.end[i], sc.start[j], sc.end[j])
+    axis = ca - cb
+    nn = float(np.linalg.norm(axis))
+    return (float(d[i, j]), axis / nn if nn > 0 else np.array([0.0, 0.0, 1.0]), pa[i, j], sc.names[j])
 
 
 def collision_scale(limits: CollisionLimits, prox: Proximity, v: np.ndarray, w: np.ndarray, camera_pose: Any
