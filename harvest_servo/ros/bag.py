@@ -7,7 +7,9 @@ rosbag; a recorded bag can be replayed into the node").
   roscore): the core's clock is the bag's record time of each message (what ``rosbag play --clock`` with
   ``use_sim_time`` gives a live node), the watchdog timer ticks at ``core.tick_period_s`` in between, tf (``/tf``,
   ``/tf_static``) fills a ``tf2_ros.Buffer`` and the hand camera's pose is looked up at the image's stamp (the
-  latest one where the bag has none that late). It returns every step's :class:`NodeOutput`.
+  latest one, counted in ``tf_latest_fallback``, only where the stamp is outside the bag's tf); the configuration is
+  the calibration unless ``use_camera_info`` (the live node's ``~use_camera_info``). It returns every step's
+  :class:`NodeOutput`.
 * :func:`write_sim_bag` records a closed-loop run of the kinematic sim and a node core into a bag, offline (the
   same messages as ``ros sim`` + ``ros run``, stamped on the sim clock): a bag to test replay and export on.
 * :func:`export_calibration` writes a bag's images of one topic and the ``base -> flange`` tf at each image's stamp
@@ -34,6 +36,7 @@ from harvest_servo.logs.runlog import camera_frame
 from harvest_servo.node.citrus_core import FIXED, HAND, CitrusNodeCore
 from harvest_servo.node.records import CameraInfoRecord, CameraPose, ImageRecord, NodeOutput
 from harvest_servo.node.synthetic import SyntheticCitrusSim
+from harvest_servo.ros.common import INFO_TOLERANCE_PX, intrinsics_error_px, lookup_pose_at
 from harvest_servo.ros.convert import (
     camera_info_to_model,
     depth_to_image,
@@ -85,17 +88,9 @@ def _add_tf(buffer: Any, msg: Any, static: bool) -> None:
 
 
 def _lookup(buffer: Any, parent: str, child: str, stamp_s: float | None) -> SE3 | None:
-    """``parent_T_child`` at ``stamp_s`` (interpolated); the latest one where ``stamp_s`` is None or beyond the
-    buffer; None when tf has no path."""
-    import rospy
-
-    times = [rospy.Time(0)] if stamp_s is None else [rospy.Time.from_sec(stamp_s), rospy.Time(0)]
-    for t in times:
-        try:
-            return transform_to_pose(buffer.lookup_transform(parent, child, t))
-        except Exception:
-            continue
-    return None
+    """``parent_T_child`` at ``stamp_s`` (interpolated); the latest one where ``stamp_s`` is None or outside the
+    buffer; None when tf has no path (:func:`~harvest_servo.ros.common.lookup_pose_at`)."""
+    return lookup_pose_at(buffer, parent, child, stamp_s)[0]
 
 
 # --- replay ----------------------------------------------------------------------------------------------------------
@@ -106,6 +101,10 @@ class ReplayResult:
 
     outputs: tuple[NodeOutput, ...]
     images: dict[str, int]
+    #: hand images whose stamp was outside the tf buffer (the latest transform was used)
+    tf_latest_fallback: int = 0
+    #: CameraInfo messages that disagreed with the configuration (their camera's images were ignored)
+    camera_info_mismatch: int = 0
 
     @property
     def commands(self) -> tuple[NodeOutput, ...]:
@@ -121,10 +120,17 @@ class _BagClock:
 
 
 def replay_bag(path: str | Path, cfg: RunConfig, *, base_frame: str = BASE_FRAME,
-               core_factory: Callable[..., CitrusNodeCore] = CitrusNodeCore) -> ReplayResult:
-    """Replay the inputs of the bag at ``path`` into a fresh node core built from ``cfg`` (module docstring)."""
+               core_factory: Callable[..., CitrusNodeCore] = CitrusNodeCore,
+               use_camera_info: bool = False) -> ReplayResult:
+    """Replay the inputs of the bag at ``path`` into a fresh node core built from ``cfg`` (module docstring). As the
+    live node's ``~use_camera_info``: true makes the bag's CameraInfo the calibration; by default the configuration
+    is, and a camera whose CameraInfo differs from it (:data:`~harvest_servo.ros.common.INFO_TOLERANCE_PX`) is
+    ignored."""
     clock = _BagClock()
     core = core_factory(cfg, clock=clock)
+    config_models = dict(core.models)
+    info_ok: dict[str, bool] = {}
+    fallbacks = mismatches = 0
     buffer = _tf_buffer()
     outputs: list[NodeOutput] = []
     images = {c: 0 for c in core.CAMERAS}
@@ -146,25 +152,35 @@ def replay_bag(path: str | Path, cfg: RunConfig, *, base_frame: str = BASE_FRAME
             if topic in (TF_TOPIC, TF_STATIC_TOPIC):
                 _add_tf(buffer, msg, topic == TF_STATIC_TOPIC)
             elif topic in info_camera:
-                core.set_camera_info(CameraInfoRecord(info_camera[topic], camera_info_to_model(msg),
-                                                      msg.header.frame_id))
+                camera, model = info_camera[topic], camera_info_to_model(msg)
+                if not use_camera_info:
+                    info_ok[camera] = intrinsics_error_px(model, config_models[camera]) <= INFO_TOLERANCE_PX
+                    mismatches += not info_ok[camera]
+                    model = config_models[camera]
+                if info_ok.get(camera, True):
+                    core.set_camera_info(CameraInfoRecord(camera, model, msg.header.frame_id))
             else:
                 camera = topic_camera[topic]
                 images[camera] += 1
+                if not info_ok.get(camera, True):
+                    continue
                 stamp = stamp_of(msg)
                 if camera == FIXED and not fixed_from_tf:
                     P = _lookup(buffer, base_frame, core.frame_ids[FIXED], None)
                     if P is not None:
                         core.set_fixed_pose(P)
                         fixed_from_tf = True
-                pose = _lookup(buffer, base_frame, core.frame_ids[HAND], stamp) if camera == HAND else None
+                pose = None
+                if camera == HAND:
+                    pose, fell_back = lookup_pose_at(buffer, base_frame, core.frame_ids[HAND], stamp)
+                    fallbacks += fell_back
                 out = core.on_image(ImageRecord(camera, stamp, image_to_rgb(msg), None, msg.header.frame_id),
                                     None if pose is None else CameraPose(stamp, pose))
                 if out is not None:
                     outputs.append(out)
     finally:
         bag.close()
-    return ReplayResult(tuple(outputs), images)
+    return ReplayResult(tuple(outputs), images, fallbacks, mismatches)
 
 
 # --- an offline recording of the sim + node loop --------------------------------------------------------------------

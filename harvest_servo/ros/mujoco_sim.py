@@ -17,7 +17,6 @@ Physics at :data:`PHYSICS_HZ` (a multiple of the camera rate), real time when th
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -30,16 +29,9 @@ from harvest_servo.geometry.se3 import SE3
 from harvest_servo.geometry.twist import Twist
 from harvest_servo.logs.runlog import camera_frame
 from harvest_servo.robots.panda import panda
-from harvest_servo.ros.convert import (
-    depth_to_image,
-    model_to_camera_info,
-    pose_to_transform,
-    require_ros,
-    rgb_to_image,
-    twist_from_msg,
-)
-from harvest_servo.ros.node import BASE_FRAME, TWIST_TOPIC, image_topic, info_topic, master_online
-from harvest_servo.ros.sim import TRUTH_TOPIC
+from harvest_servo.ros.common import BASE_FRAME, RosSimBase
+from harvest_servo.ros.convert import pose_to_transform, require_ros, twist_from_msg
+from harvest_servo.ros.node import TWIST_TOPIC
 from harvest_servo.stages.records import Command, CommandKind, JointCommand, Status
 from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
 
@@ -64,7 +56,7 @@ def pose_of(P: SE3) -> SE3:
     return SE3(np.asarray(P.R, float).reshape(3, 3), np.asarray(P.t, float).reshape(3))
 
 
-class RosMujocoCitrusSim:
+class RosMujocoCitrusSim(RosSimBase):
     """The MuJoCo citrus world node; :meth:`spin` runs until SIGINT, roscore goes away or ``duration_s``."""
 
     def __init__(self, cfg: RunConfig, *, stop_cameras_after_s: float | None = None,
@@ -74,19 +66,15 @@ class RosMujocoCitrusSim:
         why = mujoco_missing()
         if why is not None:
             raise ConfigurationError(f"--world mujoco needs MuJoCo offscreen rendering: {why}")
-        import rospy
-        import tf2_ros
-        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import TwistStamped
-        from sensor_msgs.msg import CameraInfo, Image, JointState
+        from sensor_msgs.msg import JointState
 
         from harvest_servo.runs.simulate_citrus import START_CAMERA
         from harvest_servo.worlds.mj.arm import PANDA_CAM_IN_FLANGE
         from harvest_servo.worlds.mj.camera_stage import MjCamera
         from harvest_servo.worlds.mj.citrus_world import MjCitrusSetup, MjCitrusWorld
 
-        self.rospy = rospy
-        rospy.init_node("harvest_servo_sim", anonymous=False)
+        rospy = self._init_sim(stop_cameras_after_s, duration_s, image_encoding, depth)
         self.setup = MjCitrusSetup(hand_camera=to_camera(cfg, "hand"), fixed_camera=to_camera(cfg, "fixed"),
                                    physics_dt=1.0 / PHYSICS_HZ, z_prox=cfg.controller.switching.z_d_mm / 1000.0)
         self.period = 1.0 / CAMERA_HZ
@@ -101,28 +89,17 @@ class RosMujocoCitrusSim:
         self.rng = np.random.default_rng(cfg.seed)
         self.world.reset(self.rng)
         self.timeout_s = float(cfg.safety.timeout_s)
-        self.stop_after, self.duration = stop_cameras_after_s, duration_s
-        self.encoding, self.depth = image_encoding, depth
-        self.pub_img = {c: rospy.Publisher(image_topic(c), Image, queue_size=2) for c in CAMERAS}
-        self.pub_depth = {c: rospy.Publisher(f"/camera_{c}/depth/image_raw", Image, queue_size=2) for c in CAMERAS}
-        self.pub_info = {c: rospy.Publisher(info_topic(c), CameraInfo, queue_size=2) for c in CAMERAS}
+        self._camera_publishers(CAMERAS, CAMERAS)
         self.pub_joints = rospy.Publisher("/joint_states", JointState, queue_size=2)
-        self.pub_truth = rospy.Publisher(TRUTH_TOPIC, DiagnosticArray, queue_size=10)
-        self.tf = tf2_ros.TransformBroadcaster()
-        self.static_tf = tf2_ros.StaticTransformBroadcaster()
-        self.JointState, self.DiagnosticArray = JointState, DiagnosticArray
         self.joint_names = list(self.world.arm_info.joint_names)
         self._twist: tuple[np.ndarray, np.ndarray] | None = None
         self._twist_t = float("-inf")
         self.twists = 0
-        self.cameras_stopped = False
         self.sub = rospy.Subscriber(TWIST_TOPIC, TwistStamped, self._on_twist, queue_size=10)
 
     def _on_twist(self, msg: Any) -> None:
         v, w, frame, _ = twist_from_msg(msg)
-        if frame != camera_frame("hand"):
-            self.rospy.logwarn_throttle(5.0, f"{TWIST_TOPIC}: frame_id {frame!r} is not {camera_frame('hand')!r}; "
-                                             "ignored")
+        if not self._check_twist_frame(TWIST_TOPIC, frame, camera_frame("hand")):
             return
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
             return
@@ -155,12 +132,9 @@ class RosMujocoCitrusSim:
         self.pub_joints.publish(js)
         if not self.cameras_stopped:
             for c in CAMERAS:
-                frame_id = camera_frame(c)
                 fr = self.cams[c].capture(w, w.time_s, self.rng)
-                self.pub_info[c].publish(model_to_camera_info(self.cams[c].model, frame_id, stamp))
-                self.pub_img[c].publish(rgb_to_image(np.asarray(fr.image), stamp, frame_id, self.encoding))
-                if self.depth and fr.depth is not None:
-                    self.pub_depth[c].publish(depth_to_image(np.asarray(fr.depth), stamp, frame_id))
+                self._publish_camera(c, self.cams[c].model, camera_frame(c), stamp, np.asarray(fr.image),
+                                     None if fr.depth is None else np.asarray(fr.depth))
         x = cam_pose.apply_inverse(fruit)
         hand = self.setup.hand_camera
         err = float(np.hypot(hand.fx * x[0] / x[2], hand.fy * x[1] / x[2])) if x[2] > 0 else float("inf")
@@ -172,47 +146,22 @@ class RosMujocoCitrusSim:
                                     "cameras_stopped": str(self.cameras_stopped)})
 
     def _publish_truth(self, stamp: float, values: dict[str, str]) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
-        st = DiagnosticStatus()
-        st.name, st.level, st.message = "harvest_servo: sim truth (mujoco)", DiagnosticStatus.OK, "mujoco citrus"
-        st.values = [KeyValue(k, v) for k, v in values.items()]
-        arr = self.DiagnosticArray()
-        arr.header.stamp = self.rospy.Time.from_sec(stamp)
-        arr.status = [st]
-        self.pub_truth.publish(arr)
+        self._publish_truth_values(stamp, "harvest_servo: sim truth (mujoco)", "mujoco citrus", values)
 
     def spin(self) -> int:
-        rospy = self.rospy
         self.static_tf.sendTransform(pose_to_transform(self.setup.fixed_pose, BASE_FRAME, camera_frame("fixed"),
-                                                       rospy.Time.now().to_sec()))
-        t0 = time.monotonic()
-        last_master = t0
-        k = 0
+                                                       self.rospy.Time.now().to_sec()))
+
+        def step(_k: int, stamp: float) -> None:
+            self._publish(stamp)
+            self._apply()
+            self.world.step(self.period)
+
         try:
-            while not rospy.is_shutdown():
-                stamp = rospy.Time.now().to_sec()
-                if self.stop_after is not None and self.world.time_s >= self.stop_after and not self.cameras_stopped:
-                    self.cameras_stopped = True
-                    rospy.loginfo("sim: cameras stopped")
-                self._publish(stamp)
-                self._apply()
-                self.world.step(self.period)
-                k += 1
-                if self.duration is not None and self.world.time_s >= self.duration:
-                    break
-                now = time.monotonic()
-                if now - last_master > 1.0:
-                    last_master = now
-                    if not master_online():
-                        return 1
-                delay = t0 + k * self.period - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+            return self._run_realtime(self.period, lambda: self.world.time_s, step)
         finally:
             for c in self.cams.values():
                 c.close()
-        return 0
 
 
 __all__ = ["CAMERAS", "CAMERA_HZ", "PHYSICS_HZ", "RosMujocoCitrusSim", "mujoco_missing"]

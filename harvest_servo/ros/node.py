@@ -3,8 +3,10 @@
 
 Subscribes (``sensor_msgs``): ``/camera_hand/image_raw``, ``/camera_hand/camera_info``, ``/camera_fixed/image_raw``,
 ``/camera_fixed/camera_info`` (colour: rgb8 / bgr8 / mono8), ``/joint_states`` (optional, recorded in the status).
-tf2: ``base -> camera_hand`` (the hand camera's pose, latest) and ``base -> camera_fixed`` (the fixed camera; the
-config's extrinsics until tf has it).
+tf2: ``base -> camera_hand`` (the hand camera's pose at the image's stamp; the latest, counted as
+``tf_latest_fallback``, only when the stamp is outside the tf buffer) and ``base -> camera_fixed`` (the fixed
+camera; the config's extrinsics until tf has it). ``~use_camera_info`` (default false): the CameraInfo is the
+calibration; otherwise the configuration is, and a camera whose CameraInfo differs from it is ignored.
 Publishes: ``/harvest_servo/cmd_twist`` (``geometry_msgs/TwistStamped``, frame ``camera_hand``, one per hand image
 while fresh, the smooth halt after a stream stops, then nothing), ``/harvest_servo/markers``
 (``visualization_msgs/MarkerArray``: the target estimate, the detections' viewing rays), ``/diagnostics``
@@ -17,48 +19,30 @@ Exit: 0 on SIGINT (rospy's handler) and 1 with one line when roscore goes away (
 from __future__ import annotations
 
 import math
-import threading
 from typing import Any
 
 import numpy as np
 
-from harvest_servo.config.load import to_dict
 from harvest_servo.config.schema import RunConfig
 from harvest_servo.errors import ConfigurationError
-from harvest_servo.geometry.se3 import SE3
 from harvest_servo.node.citrus_core import FIXED, HAND, CitrusNodeCore
 from harvest_servo.node.records import CameraInfoRecord, CameraPose, ImageRecord, NodeOutput, NodeStatus
-from harvest_servo.ros.convert import (
-    camera_info_to_model,
-    image_to_rgb,
-    require_ros,
-    stamp_of,
-    transform_to_pose,
-    twist_to_msg,
+from harvest_servo.ros.common import (
+    BASE_FRAME,
+    DIAGNOSTICS_TOPIC,
+    MARKER_TOPIC,
+    RosNodeBase,
+    image_topic,
+    info_topic,
+    master_online,
+    ms_text,
+    param_value,
+    stamp_text,
 )
+from harvest_servo.ros.convert import camera_info_to_model, require_ros, stamp_of, twist_to_msg
 
-BASE_FRAME = "base"
 TWIST_TOPIC = "/harvest_servo/cmd_twist"
-MARKER_TOPIC = "/harvest_servo/markers"
-DIAGNOSTICS_TOPIC = "/diagnostics"
 STATUS_NAME = "harvest_servo: citrus node"
-
-
-def image_topic(camera: str) -> str:
-    return f"/camera_{camera}/image_raw"
-
-
-def info_topic(camera: str) -> str:
-    return f"/camera_{camera}/camera_info"
-
-
-def param_value(x: Any) -> Any:
-    """The configuration as parameter-server data: XML-RPC has no None, so unset keys are left out."""
-    if isinstance(x, dict):
-        return {str(k): param_value(v) for k, v in x.items() if v is not None}
-    if isinstance(x, (list, tuple)):
-        return [param_value(v) for v in x if v is not None]
-    return x
 
 
 def detections_text(dets: Any) -> str:
@@ -78,84 +62,60 @@ def parse_detections_text(text: str) -> np.ndarray:
     return np.asarray(pts, float).reshape(-1, 2)
 
 
-def master_online() -> bool:
-    import rosgraph
+class RosCitrusNode(RosNodeBase):
+    """The node; :meth:`spin` runs it until SIGINT or roscore goes away (returns the exit code). With the private
+    parameter ``~use_camera_info`` true the received CameraInfo is the calibration (the stages are rebuilt from
+    it); by default the configuration is, and a camera whose CameraInfo disagrees with it is ignored."""
 
-    try:
-        return bool(rosgraph.Master("/harvest_servo_check").is_online())
-    except Exception:
-        return False
-
-
-class RosCitrusNode:
-    """The node; :meth:`spin` runs it until SIGINT or roscore goes away (returns the exit code)."""
+    STATUS_NAME = STATUS_NAME
 
     def __init__(self, cfg: RunConfig, *, name: str = "harvest_servo_node") -> None:
         require_ros()
-        import rospy
         import tf2_ros
-        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import TwistStamped
-        from sensor_msgs.msg import CameraInfo, Image, JointState
-        from visualization_msgs.msg import MarkerArray
+        from sensor_msgs.msg import JointState
 
-        self.rospy = rospy
-        rospy.init_node(name, anonymous=False)
-        rospy.set_param("~config", param_value(to_dict(cfg)))
+        rospy = self._init_node(cfg, name)
         self.core = CitrusNodeCore(cfg, clock=lambda: rospy.Time.now().to_sec())
-        self.lock = threading.Lock()
+        self.config_models = dict(self.core.models)
         self.tf_buffer = tf2_ros.Buffer()
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.pub_twist = rospy.Publisher(TWIST_TOPIC, TwistStamped, queue_size=10)
-        self.pub_markers = rospy.Publisher(MARKER_TOPIC, MarkerArray, queue_size=2)
-        self.pub_diag = rospy.Publisher(DIAGNOSTICS_TOPIC, DiagnosticArray, queue_size=10)
         self.joints: Any = None
-        self.last: NodeOutput | None = None
-        self.exit_code = 0
         self._fixed_from_tf = False
-        self.subs = [rospy.Subscriber(info_topic(c), CameraInfo, self._on_info, c, queue_size=1) for c in (HAND, FIXED)]
-        self.subs += [rospy.Subscriber(image_topic(c), Image, self._on_image, c, queue_size=1, buff_size=2**24)
-                      for c in (HAND, FIXED)]
+        self.subs = self._subscribe_infos((HAND, FIXED))
+        self.subs += self._subscribe_images((HAND, FIXED), queue_size=1)
         self.subs.append(rospy.Subscriber("/joint_states", JointState, self._on_joints, queue_size=1))
-        self.timers = [rospy.Timer(rospy.Duration(self.core.tick_period_s), self._on_tick),
-                       rospy.Timer(rospy.Duration(0.5), self._on_diag_timer),
-                       rospy.Timer(rospy.Duration(1.0), self._on_master_check)]
-        self._master_misses = 0
+        self._start_timers(self.core.tick_period_s)
 
     # --- callbacks -------------------------------------------------------------------------------------------------
     def _on_info(self, msg: Any, camera: str) -> None:
-        try:
-            model = camera_info_to_model(msg)
-        except Exception as exc:
-            self.rospy.logwarn_throttle(5.0, f"{info_topic(camera)}: {exc}")
+        model = self._convert(camera_info_to_model, msg, info_topic(camera))
+        if model is None:
             return
         with self.lock:
+            if not self.use_camera_info:  # the configuration stays the calibration; the frame id is the wire's
+                if not self._check_info(camera, model, self.config_models[camera], camera):
+                    return
+                model = self.config_models[camera]
             self.core.set_camera_info(CameraInfoRecord(camera, model, msg.header.frame_id))
 
     def _on_joints(self, msg: Any) -> None:
         self.joints = msg
 
-    def _lookup(self, child: str) -> SE3 | None:
-        try:
-            tf = self.tf_buffer.lookup_transform(BASE_FRAME, child, self.rospy.Time(0))
-        except Exception:
-            return None
-        return transform_to_pose(tf)
-
     def _on_image(self, msg: Any, camera: str) -> None:
-        try:
-            rgb = image_to_rgb(msg)
-        except Exception as exc:
-            self.rospy.logwarn_throttle(5.0, f"{image_topic(camera)}: {exc}")
+        rgb = self._image_rgb(msg, camera)
+        if rgb is None:
             return
         stamp = stamp_of(msg)
+        # tf outside the lock (the lookup may wait up to TF_TIMEOUT_S for the transform at the image stamp)
+        fixed = self._lookup(self.tf_buffer, self.core.frame_ids[FIXED], None) \
+            if camera == FIXED and not self._fixed_from_tf else None
+        pose = self._lookup(self.tf_buffer, self.core.frame_ids[HAND], stamp) if camera == HAND else None
         with self.lock:
-            if camera == FIXED and not self._fixed_from_tf:
-                P = self._lookup(self.core.frame_ids[FIXED])
-                if P is not None:
-                    self.core.set_fixed_pose(P)
-                    self._fixed_from_tf = True
-            pose = self._lookup(self.core.frame_ids[HAND]) if camera == HAND else None
+            if fixed is not None:
+                self.core.set_fixed_pose(fixed)
+                self._fixed_from_tf = True
             out = self.core.on_image(ImageRecord(camera, stamp, rgb, None, msg.header.frame_id),
                                      None if pose is None else CameraPose(stamp, pose))
             if out is not None:
@@ -166,20 +126,6 @@ class RosCitrusNode:
             out = self.core.tick(None)
             if out.publish or out.node_status != (self.last.node_status if self.last else None):
                 self._publish(out)
-
-    def _on_diag_timer(self, _event: Any) -> None:
-        with self.lock:
-            if self.last is not None:
-                self._publish_diagnostics(self.last)
-
-    def _on_master_check(self, _event: Any) -> None:
-        if master_online():
-            self._master_misses = 0
-            return
-        self._master_misses += 1
-        if self._master_misses >= 2:
-            self.exit_code = 1
-            self.rospy.signal_shutdown("roscore went away")
 
     # --- publishing ------------------------------------------------------------------------------------------------
     def _publish(self, out: NodeOutput) -> None:
@@ -228,37 +174,17 @@ class RosCitrusNode:
         self.pub_markers.publish(arr)
 
     def _publish_diagnostics(self, out: NodeOutput) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-        st = DiagnosticStatus()
-        st.name, st.hardware_id = STATUS_NAME, self.rospy.get_name()
-        st.level = {NodeStatus.RUNNING: DiagnosticStatus.OK, NodeStatus.WAITING: DiagnosticStatus.WARN,
-                    NodeStatus.HALTED: DiagnosticStatus.WARN}.get(out.node_status, DiagnosticStatus.ERROR)
-        st.message = f"{out.node_status} ({out.status})"
         lat = self.core.latency_stats()
-
-        def ms(x: object) -> str:
-            return "nan" if x is None or not math.isfinite(float(x)) else f"{1e3 * float(x):.3f}"  # type: ignore
-
         values = {"node_status": str(out.node_status), "status": str(out.status),
                   "phase": "" if out.phase is None else str(out.phase),
-                  "latency_last_ms": ms(out.latency_s), "latency_median_ms": ms(lat["latency_median_s"]),
-                  "latency_p99_ms": ms(lat["latency_p99_s"]), "latency_count": str(lat["latency_count"]),
+                  "latency_last_ms": ms_text(out.latency_s), "latency_median_ms": ms_text(lat["latency_median_s"]),
+                  "latency_p99_ms": ms_text(lat["latency_p99_s"]), "latency_count": str(lat["latency_count"]),
                   "joint_states": "0" if self.joints is None else str(len(self.joints.name)),
-                  "image_stamp_s": "nan" if not math.isfinite(out.image_stamp_s) else f"{out.image_stamp_s:.6f}",
-                  "detections_hand_px": detections_text(out.detections.get(HAND, ()))}
-        values.update({k: str(v) for k, v in self.core.counts.items()})
-        st.values = [KeyValue(k, v) for k, v in values.items()]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.rospy.Time.from_sec(out.stamp_s)
-        arr.status = [st]
-        self.pub_diag.publish(arr)
-
-    def spin(self) -> int:
-        self.rospy.spin()
-        for t in self.timers:
-            t.shutdown()
-        return self.exit_code
+                  "image_stamp_s": stamp_text(out.image_stamp_s),
+                  "detections_hand_px": detections_text(out.detections.get(HAND, ())),
+                  "use_camera_info": str(self.use_camera_info)}
+        self._publish_status(out, {NodeStatus.RUNNING: "OK", NodeStatus.WAITING: "WARN", NodeStatus.HALTED: "WARN"},
+                             values, out.stamp_s)
 
 
 def run_node(cfg: RunConfig) -> int:
@@ -280,4 +206,4 @@ def run_node(cfg: RunConfig) -> int:
 
 
 __all__ = ["BASE_FRAME", "DIAGNOSTICS_TOPIC", "MARKER_TOPIC", "TWIST_TOPIC", "RosCitrusNode", "detections_text",
-           "image_topic", "info_topic", "master_online", "parse_detections_text", "run_node"]
+           "image_topic", "info_topic", "master_online", "param_value", "parse_detections_text", "run_node"]

@@ -12,7 +12,6 @@ Options: ``stop_cameras_after_s`` (the cameras stop publishing, for the halt tes
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -21,57 +20,34 @@ from harvest_servo.config.schema import RunConfig
 from harvest_servo.geometry.so3 import log_so3
 from harvest_servo.logs.runlog import camera_frame
 from harvest_servo.node.synthetic import SyntheticCitrusSim
-from harvest_servo.ros.convert import (
-    depth_to_image,
-    model_to_camera_info,
-    pose_to_transform,
-    require_ros,
-    rgb_to_image,
-    twist_from_msg,
-)
-from harvest_servo.ros.node import BASE_FRAME, TWIST_TOPIC, image_topic, info_topic, master_online
+from harvest_servo.ros.common import BASE_FRAME, TRUTH_TOPIC, RosSimBase
+from harvest_servo.ros.convert import pose_to_transform, require_ros, twist_from_msg
+from harvest_servo.ros.node import TWIST_TOPIC
 
 PHYSICS_HZ = 300.0
-TRUTH_TOPIC = "/sim/truth"
 JOINTS = ("cam_x", "cam_y", "cam_z", "cam_rx", "cam_ry", "cam_rz")
 
 
-class RosCitrusSim:
+class RosCitrusSim(RosSimBase):
     """The simulator node; :meth:`spin` runs until SIGINT, roscore goes away or ``duration_s``."""
 
     def __init__(self, cfg: RunConfig, *, stop_cameras_after_s: float | None = None,
                  duration_s: float | None = None, image_encoding: str = "rgb8", depth: bool = True) -> None:
         require_ros()
-        import rospy
-        import tf2_ros
-        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import TwistStamped
-        from sensor_msgs.msg import CameraInfo, Image, JointState
+        from sensor_msgs.msg import JointState
 
-        self.rospy = rospy
-        rospy.init_node("harvest_servo_sim", anonymous=False)
+        rospy = self._init_sim(stop_cameras_after_s, duration_s, image_encoding, depth)
         self.sim = SyntheticCitrusSim(cfg)
-        self.stop_after, self.duration = stop_cameras_after_s, duration_s
-        self.encoding, self.depth = image_encoding, depth
         self.camera_hz = cfg.cameras["hand"].rate_hz
-        self.pub_img = {c: rospy.Publisher(image_topic(c), Image, queue_size=2) for c in self.sim.CAMERAS}
-        self.pub_depth = {c: rospy.Publisher(f"/camera_{c}/depth/image_raw", Image, queue_size=2)
-                          for c in self.sim.CAMERAS}
-        self.pub_info = {c: rospy.Publisher(info_topic(c), CameraInfo, queue_size=2) for c in self.sim.CAMERAS}
+        self._camera_publishers(self.sim.CAMERAS, self.sim.CAMERAS)
         self.pub_joints = rospy.Publisher("/joint_states", JointState, queue_size=2)
-        self.pub_truth = rospy.Publisher(TRUTH_TOPIC, DiagnosticArray, queue_size=10)
-        self.tf = tf2_ros.TransformBroadcaster()
-        self.static_tf = tf2_ros.StaticTransformBroadcaster()
-        self.JointState, self.DiagnosticArray = JointState, DiagnosticArray
         self.sub = rospy.Subscriber(TWIST_TOPIC, TwistStamped, self._on_twist, queue_size=10)
-        self.cameras_stopped = False
         self.twists = 0
 
     def _on_twist(self, msg: Any) -> None:
         v, w, frame, _ = twist_from_msg(msg)
-        if frame != camera_frame("hand"):
-            self.rospy.logwarn_throttle(5.0, f"{TWIST_TOPIC}: frame_id {frame!r} is not {camera_frame('hand')!r}; "
-                                             "ignored")
+        if not self._check_twist_frame(TWIST_TOPIC, frame, camera_frame("hand")):
             return
         self.twists += 1
         self.sim.command(v, w, self.sim.t)
@@ -90,62 +66,32 @@ class RosCitrusSim:
         if self.cameras_stopped:
             return
         for c in sim.CAMERAS:
-            frame = camera_frame(c)
             rgb, depth = sim.render(c)
-            self.pub_info[c].publish(model_to_camera_info(sim.models[c], frame, stamp))
-            self.pub_img[c].publish(rgb_to_image(rgb, stamp, frame, self.encoding))
-            if self.depth:
-                self.pub_depth[c].publish(depth_to_image(depth, stamp, frame))
+            self._publish_camera(c, sim.models[c], camera_frame(c), stamp, rgb, depth)
 
     def _publish_truth(self, stamp: float) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
         tr = self.sim.truth()
-        st = DiagnosticStatus()
-        st.name = "harvest_servo: sim truth"
-        st.level = DiagnosticStatus.OK
-        st.message = "reached" if self.sim.ever_reached else "approaching"
-        st.values = [KeyValue(k, str(v)) for k, v in {
+        self._publish_truth_values(stamp, "harvest_servo: sim truth",
+                                   "reached" if self.sim.ever_reached else "approaching", {
             "t_s": f"{tr.t_s:.4f}", "depth_m": f"{tr.depth_m:.5f}", "image_error_px": f"{tr.image_error_px:.3f}",
             "depth_error_m": f"{tr.depth_error_m:.5f}", "reached": str(tr.reached),
             "ever_reached": str(self.sim.ever_reached), "cameras_stopped": str(self.cameras_stopped),
-            "twists_received": str(self.twists)}.items()]
-        arr = self.DiagnosticArray()
-        arr.header.stamp = self.rospy.Time.from_sec(stamp)
-        arr.status = [st]
-        self.pub_truth.publish(arr)
+            "twists_received": str(self.twists)})
 
     def spin(self) -> int:
-        rospy = self.rospy
         sim = self.sim
         self.static_tf.sendTransform(pose_to_transform(sim.fixed_pose, BASE_FRAME, camera_frame("fixed"),
-                                                       rospy.Time.now().to_sec()))
+                                                       self.rospy.Time.now().to_sec()))
         dt = 1.0 / PHYSICS_HZ
         per_frame = max(1, round(PHYSICS_HZ / self.camera_hz))
-        k = 0
-        t0 = time.monotonic()
-        last_master = t0
-        while not rospy.is_shutdown():
-            stamp = rospy.Time.now().to_sec()
-            if self.stop_after is not None and sim.t >= self.stop_after and not self.cameras_stopped:
-                self.cameras_stopped = True
-                rospy.loginfo("sim: cameras stopped")
+
+        def step(k: int, stamp: float) -> None:
             if k % per_frame == 0:
                 self._publish_cameras(stamp)
                 self._publish_truth(stamp)
             sim.step(dt)
-            k += 1
-            if self.duration is not None and sim.t >= self.duration:
-                break
-            now = time.monotonic()
-            if now - last_master > 1.0:
-                last_master = now
-                if not master_online():
-                    return 1
-            delay = t0 + k * dt - time.monotonic()  # real time: sim time follows the wall clock
-            if delay > 0:
-                time.sleep(delay)
-        return 0
+
+        return self._run_realtime(dt, lambda: sim.t, step)
 
 
 WORLDS = ("synthetic", "mujoco")

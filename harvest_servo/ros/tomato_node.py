@@ -8,7 +8,8 @@ Subscribes (``sensor_msgs``): ``/camera_eth/image_raw`` (rgb8 / bgr8 / mono8) + 
 and ``/joint_states`` (the SCARA's measured joints by name: ``scara_lift`` m, ``scara_q1..q3`` rad; they decide
 when the arm has settled). A camera_info whose intrinsics or size differ from the configuration's (the controller's
 calibration) by more than :data:`INFO_TOLERANCE_PX` makes that camera's images ignored (a warning, the count
-``camera_info_mismatch``): the law would run on a wrong model.
+``camera_info_mismatch``): the law would run on a wrong model; with ``~use_camera_info`` true the CameraInfo is the
+calibration instead (the core is rebuilt from it, ``camera_info_rebuilds``).
 Publishes: ``/harvest_servo/joint_command`` (``sensor_msgs/JointState``, frame ``base``: names ``scara_lift``,
 ``scara_q1..q3``, ``position`` m / rad; one per setpoint of the event, one hold at the measured joints when the
 awaited camera stops during a move, never one from a stale image), the same as ``/harvest_servo/joint_trajectory``
@@ -20,13 +21,10 @@ Exit codes as the citrus node (:mod:`harvest_servo.ros.node`).
 
 from __future__ import annotations
 
-import math
-import threading
 from typing import Any
 
 import numpy as np
 
-from harvest_servo.config.load import to_dict
 from harvest_servo.config.presets import to_camera_rig
 from harvest_servo.config.schema import RunConfig
 from harvest_servo.node.configs import tomato_placement
@@ -34,26 +32,26 @@ from harvest_servo.node.records import ImageRecord, JointStateRecord, NodeOutput
 from harvest_servo.node.tomato_core import EIH, ETH, TomatoNodeCore
 from harvest_servo.node.tomato_sim import JOINT_NAMES
 from harvest_servo.node.watchdog import WatchdogLimits
-from harvest_servo.ros.convert import camera_info_to_model, image_to_depth_m, image_to_rgb, require_ros, stamp_of
-from harvest_servo.ros.node import DIAGNOSTICS_TOPIC, MARKER_TOPIC, image_topic, info_topic, master_online, param_value
+from harvest_servo.ros.common import (
+    INFO_TOLERANCE_PX,
+    RosNodeBase,
+    config_with_camera,
+    depth_info_topic,
+    depth_topic,
+    ms_text,
+    same_model,
+    stamp_text,
+)
+from harvest_servo.ros.convert import camera_info_to_model, image_to_depth_m, require_ros, stamp_of
 
 JOINT_COMMAND_TOPIC = "/harvest_servo/joint_command"
 JOINT_TRAJECTORY_TOPIC = "/harvest_servo/joint_trajectory"
 JOINT_STATES_TOPIC = "/joint_states"
 STATUS_NAME = "harvest_servo: tomato node"
 PAIR_TOLERANCE_S = 1e-3
-INFO_TOLERANCE_PX = 0.5
 #: nominal joint speeds (m/s, rad/s) for a trajectory point's ``time_from_start``
 NOMINAL_JOINT_SPEED = (0.2, 1.5, 1.5, 1.5)
 MIN_TRAJECTORY_TIME_S = 0.1
-
-
-def depth_topic(camera: str) -> str:
-    return f"/camera_{camera}/depth/image_raw"
-
-
-def depth_info_topic(camera: str) -> str:
-    return f"/camera_{camera}/depth/camera_info"
 
 
 def trajectory_msgs_available() -> bool:
@@ -82,21 +80,22 @@ def tomato_core(cfg: RunConfig, clock: Any) -> TomatoNodeCore:
                           models={ETH: r.eth, EIH: r.eih})
 
 
-class RosTomatoNode:
-    """The tomato node; :meth:`spin` runs it until SIGINT or roscore goes away (returns the exit code)."""
+class RosTomatoNode(RosNodeBase):
+    """The tomato node; :meth:`spin` runs it until SIGINT or roscore goes away (returns the exit code). With the
+    private parameter ``~use_camera_info`` true the received CameraInfo of ETH / EIH is the calibration (the core is
+    rebuilt from the configuration with that camera's intrinsics and distortion replaced, a new event); by default
+    the configuration is, and a camera whose CameraInfo differs from it by more than :data:`INFO_TOLERANCE_PX` is
+    ignored."""
+
+    STATUS_NAME = STATUS_NAME
 
     def __init__(self, cfg: RunConfig, *, name: str = "harvest_servo_node") -> None:
         require_ros()
-        import rospy
-        from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import CameraInfo, Image, JointState
-        from visualization_msgs.msg import MarkerArray
 
-        self.rospy = rospy
-        rospy.init_node(name, anonymous=False)
-        rospy.set_param("~config", param_value(to_dict(cfg)))
+        rospy = self._init_node(cfg, name)
+        self.cfg = cfg
         self.core = tomato_core(cfg, lambda: rospy.Time.now().to_sec())
-        self.lock = threading.Lock()
         self.JointState = JointState
         self.pub_cmd = rospy.Publisher(JOINT_COMMAND_TOPIC, JointState, queue_size=10)
         self.pub_traj = None
@@ -104,44 +103,48 @@ class RosTomatoNode:
             from trajectory_msgs.msg import JointTrajectory
 
             self.pub_traj = rospy.Publisher(JOINT_TRAJECTORY_TOPIC, JointTrajectory, queue_size=10)
-        self.pub_markers = rospy.Publisher(MARKER_TOPIC, MarkerArray, queue_size=2)
-        self.pub_diag = rospy.Publisher(DIAGNOSTICS_TOPIC, DiagnosticArray, queue_size=10)
-        self.last: NodeOutput | None = None
-        self.exit_code = 0
         self.joint_msgs = 0
-        self.info_ok: dict[str, bool] = {}
-        self.counts = {"camera_info_mismatch": 0, "unpaired_eth": 0}
+        self.counts = {"camera_info_mismatch": 0, "unpaired_eth": 0, "camera_info_rebuilds": 0}
         self._colour: tuple[float, np.ndarray, str] | None = None
         self._depth: tuple[float, np.ndarray] | None = None
-        self.subs = [rospy.Subscriber(info_topic(c), CameraInfo, self._on_info, c, queue_size=1) for c in (ETH, EIH)]
+        self.subs = self._subscribe_infos((ETH, EIH))
         self.subs.append(rospy.Subscriber(depth_info_topic(ETH), CameraInfo, self._on_info, "eth_depth",
                                           queue_size=1))
-        self.subs += [rospy.Subscriber(image_topic(c), Image, self._on_image, c, queue_size=2, buff_size=2**24)
-                      for c in (ETH, EIH)]
+        self.subs += self._subscribe_images((ETH, EIH), queue_size=2)
         self.subs.append(rospy.Subscriber(depth_topic(ETH), Image, self._on_depth, queue_size=2, buff_size=2**24))
         self.subs.append(rospy.Subscriber(JOINT_STATES_TOPIC, JointState, self._on_joints, queue_size=10))
-        self.timers = [rospy.Timer(rospy.Duration(self.core.tick_period_s), self._on_tick),
-                       rospy.Timer(rospy.Duration(0.5), self._on_diag_timer),
-                       rospy.Timer(rospy.Duration(1.0), self._on_master_check)]
-        self._master_misses = 0
+        self._start_timers(self.core.tick_period_s)
 
     # --- callbacks -------------------------------------------------------------------------------------------------
     def _on_info(self, msg: Any, camera: str) -> None:
-        try:
-            got = camera_info_to_model(msg)
-        except Exception as exc:
-            self.rospy.logwarn_throttle(5.0, f"camera_info of {camera}: {exc}")
+        got = self._convert(camera_info_to_model, msg, f"camera_info of {camera}")
+        if got is None:
             return
-        want = self.core.models[ETH if camera == "eth_depth" else camera]
-        err = max(abs(got.fx - want.fx), abs(got.fy - want.fy), abs(got.u0 - want.u0), abs(got.v0 - want.v0),
-                  abs(got.width - want.width), abs(got.height - want.height))
-        ok = err <= INFO_TOLERANCE_PX
-        if not ok:
-            self.counts["camera_info_mismatch"] += 1
-            self.rospy.logwarn_throttle(5.0, f"camera_info of {camera} differs from the configuration's intrinsics "
-                                             f"by {err:.3g} px (> {INFO_TOLERANCE_PX} px): its images are ignored; "
-                                             f"set cameras.{camera.split('_')[0]}.intrinsics")
-        self.info_ok[camera] = ok
+        with self.lock:
+            if self.use_camera_info and camera in (ETH, EIH):
+                self._adopt_info(camera, got)
+                return
+            want = self.core.models[ETH if camera == "eth_depth" else camera]  # the depth is aligned to ETH colour
+            self._check_info(camera, got, want, camera.split("_")[0])
+
+    def _adopt_info(self, camera: str, got: Any) -> None:
+        """``~use_camera_info``: the core rebuilt from the configuration with ``camera``'s CameraInfo (lock held)."""
+        self.info_ok[camera] = True
+        if same_model(got, self.core.models[camera]):
+            return
+        try:
+            cfg = config_with_camera(self.cfg, camera, got)
+            core = tomato_core(cfg, self.core.clock)
+        except Exception as exc:
+            self.info_ok[camera] = False
+            self.rospy.logwarn_throttle(5.0, f"camera_info of {camera} cannot be the calibration: {exc}; "
+                                             "its images are ignored")
+            return
+        if self.core.joints is not None:
+            core.joints = self.core.joints.copy()
+        self.cfg, self.core = cfg, core
+        self.counts["camera_info_rebuilds"] += 1
+        self.rospy.loginfo(f"camera_info of {camera}: the camera model is the CameraInfo's (~use_camera_info)")
 
     def _on_joints(self, msg: Any) -> None:
         stamp = stamp_of(msg)
@@ -153,12 +156,8 @@ class RosTomatoNode:
             self.core.on_joint_state(rec)
 
     def _on_image(self, msg: Any, camera: str) -> None:
-        if not self.info_ok.get(camera, True):
-            return
-        try:
-            rgb = image_to_rgb(msg)
-        except Exception as exc:
-            self.rospy.logwarn_throttle(5.0, f"{image_topic(camera)}: {exc}")
+        rgb = self._image_rgb(msg, camera)
+        if rgb is None:
             return
         stamp = stamp_of(msg)
         with self.lock:
@@ -173,10 +172,8 @@ class RosTomatoNode:
     def _on_depth(self, msg: Any) -> None:
         if not self.info_ok.get("eth_depth", True):
             return
-        try:
-            depth = image_to_depth_m(msg)
-        except Exception as exc:
-            self.rospy.logwarn_throttle(5.0, f"{depth_topic(ETH)}: {exc}")
+        depth = self._convert(image_to_depth_m, msg, depth_topic(ETH))
+        if depth is None:
             return
         with self.lock:
             self._depth = (stamp_of(msg), depth)
@@ -210,20 +207,6 @@ class RosTomatoNode:
             out = self.core.tick()
             if out.publish or self.last is None or out.node_status != self.last.node_status:
                 self._publish(out)
-
-    def _on_diag_timer(self, _event: Any) -> None:
-        with self.lock:
-            if self.last is not None:
-                self._publish_diagnostics(self.last)
-
-    def _on_master_check(self, _event: Any) -> None:
-        if master_online():
-            self._master_misses = 0
-            return
-        self._master_misses += 1
-        if self._master_misses >= 2:
-            self.exit_code = 1
-            self.rospy.signal_shutdown("roscore went away")
 
     # --- publishing ------------------------------------------------------------------------------------------------
     def _publish(self, out: NodeOutput) -> None:
@@ -269,19 +252,8 @@ class RosTomatoNode:
         self.pub_markers.publish(arr)
 
     def _publish_diagnostics(self, out: NodeOutput) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-        st = DiagnosticStatus()
-        st.name, st.hardware_id = STATUS_NAME, self.rospy.get_name()
-        st.level = {NodeStatus.RUNNING: DiagnosticStatus.OK, NodeStatus.DONE: DiagnosticStatus.OK,
-                    NodeStatus.WAITING: DiagnosticStatus.WARN,
-                    NodeStatus.HALTED: DiagnosticStatus.WARN}.get(out.node_status, DiagnosticStatus.ERROR)
-        st.message = f"{out.node_status} ({out.status})"
         lat = np.asarray(self.core.latencies, float)
-
-        def ms(x: float) -> str:
-            return "nan" if not math.isfinite(x) else f"{1e3 * x:.3f}"
-
+        ms = ms_text
         ctrl = self.core.placement.controller
         outcome = self.core.outcome
         values = {"node_status": str(out.node_status), "status": str(out.status),
@@ -295,22 +267,12 @@ class RosTomatoNode:
                   "latency_median_ms": ms(float(np.median(lat))) if lat.size else "nan",
                   "latency_p99_ms": ms(float(np.quantile(lat, 0.99))) if lat.size else "nan",
                   "latency_count": str(int(lat.size)), "joint_states": str(self.joint_msgs),
-                  "image_stamp_s": "nan" if not math.isfinite(out.image_stamp_s) else f"{out.image_stamp_s:.6f}",
-                  "trajectory_msgs": str(self.pub_traj is not None)}
-        values.update({k: str(v) for k, v in self.core.counts.items()})
-        values.update({k: str(v) for k, v in self.counts.items()})
-        st.values = [KeyValue(k, v) for k, v in values.items()]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.rospy.Time.from_sec(max(0.0, out.stamp_s))
-        arr.status = [st]
-        self.pub_diag.publish(arr)
-
-    def spin(self) -> int:
-        self.rospy.spin()
-        for t in self.timers:
-            t.shutdown()
-        return self.exit_code
+                  "image_stamp_s": stamp_text(out.image_stamp_s),
+                  "trajectory_msgs": str(self.pub_traj is not None), "use_camera_info": str(self.use_camera_info)}
+        self._publish_status(out, {NodeStatus.RUNNING: "OK", NodeStatus.DONE: "OK", NodeStatus.WAITING: "WARN",
+                                   NodeStatus.HALTED: "WARN"}, values, max(0.0, out.stamp_s))
 
 
-__all__ = ["JOINT_COMMAND_TOPIC", "JOINT_NAMES", "JOINT_STATES_TOPIC", "JOINT_TRAJECTORY_TOPIC", "RosTomatoNode",
-           "depth_info_topic", "depth_topic", "tomato_core", "trajectory_msgs_available", "trajectory_time_s"]
+__all__ = ["INFO_TOLERANCE_PX", "JOINT_COMMAND_TOPIC", "JOINT_NAMES", "JOINT_STATES_TOPIC", "JOINT_TRAJECTORY_TOPIC",
+           "RosTomatoNode", "depth_info_topic", "depth_topic", "tomato_core", "trajectory_msgs_available",
+           "trajectory_time_s"]

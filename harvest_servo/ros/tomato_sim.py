@@ -17,7 +17,6 @@ Options: ``stop_cameras_after_s`` (the cameras stop, for the halt test), ``durat
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -28,16 +27,9 @@ from harvest_servo.geometry.se3 import SE3
 from harvest_servo.logs.runlog import camera_frame
 from harvest_servo.node.configs import tomato_sim_placement
 from harvest_servo.node.tomato_sim import JOINT_NAMES, SyntheticTomatoSim
-from harvest_servo.ros.convert import (
-    depth_to_image,
-    model_to_camera_info,
-    pose_to_transform,
-    require_ros,
-    rgb_to_image,
-)
-from harvest_servo.ros.node import BASE_FRAME, image_topic, info_topic, master_online
-from harvest_servo.ros.sim import TRUTH_TOPIC
-from harvest_servo.ros.tomato_node import JOINT_COMMAND_TOPIC, JOINT_STATES_TOPIC, depth_info_topic, depth_topic
+from harvest_servo.ros.common import BASE_FRAME, RosSimBase
+from harvest_servo.ros.convert import pose_to_transform, require_ros
+from harvest_servo.ros.tomato_node import JOINT_COMMAND_TOPIC, JOINT_STATES_TOPIC
 
 PHYSICS_HZ = 300.0
 JOINT_STATE_HZ = 60.0
@@ -58,7 +50,7 @@ def command_positions(names: Any, position: Any) -> np.ndarray | None:
     return pos
 
 
-class RosTomatoSim:
+class RosTomatoSim(RosSimBase):
     """The tomato simulator node; :meth:`spin` runs until SIGINT, roscore goes away or ``duration_s``."""
 
     def __init__(self, cfg: RunConfig, *, stop_cameras_after_s: float | None = None,
@@ -69,32 +61,18 @@ class RosTomatoSim:
             raise InvalidParameterError(f"depth_encoding = {depth_encoding!r} is not one of {list(DEPTH_ENCODINGS)}")
         if not 0.0 < joint_speed_scale <= 100.0:
             raise InvalidParameterError(f"joint_speed_scale = {joint_speed_scale} is outside the valid range (0, 100]")
-        import rospy
-        import tf2_ros
-        from diagnostic_msgs.msg import DiagnosticArray
-        from sensor_msgs.msg import CameraInfo, Image, JointState
+        from sensor_msgs.msg import JointState
 
-        self.rospy = rospy
-        rospy.init_node("harvest_servo_sim", anonymous=False)
+        rospy = self._init_sim(stop_cameras_after_s, duration_s, image_encoding, depth)
         speed = tuple(float(s) * joint_speed_scale for s in SIM_JOINT_SPEED)
         self.sim = SyntheticTomatoSim(tomato_sim_placement(cfg), joint_speed=speed)  # type: ignore[arg-type]
         self.threshold_px = float(self.sim.placement.controller.law.config.threshold_px) \
             if hasattr(self.sim.placement.controller, "law") else float("nan")
-        self.stop_after, self.duration = stop_cameras_after_s, duration_s
-        self.encoding, self.depth, self.depth_encoding = image_encoding, depth, depth_encoding
+        self.depth_encoding = depth_encoding
         self.camera_hz = float(min(cfg.cameras["eth"].rate_hz, cfg.cameras["eih"].rate_hz))
-        cams = self.sim.CAMERAS
-        self.pub_img = {c: rospy.Publisher(image_topic(c), Image, queue_size=2) for c in cams}
-        self.pub_info = {c: rospy.Publisher(info_topic(c), CameraInfo, queue_size=2) for c in cams}
-        self.pub_depth = rospy.Publisher(depth_topic("eth"), Image, queue_size=2)
-        self.pub_depth_info = rospy.Publisher(depth_info_topic("eth"), CameraInfo, queue_size=2)
+        self._camera_publishers(self.sim.CAMERAS, ("eth",), depth_info=True)
         self.pub_joints = rospy.Publisher(JOINT_STATES_TOPIC, JointState, queue_size=10)
-        self.pub_truth = rospy.Publisher(TRUTH_TOPIC, DiagnosticArray, queue_size=10)
-        self.tf = tf2_ros.TransformBroadcaster()
-        self.static_tf = tf2_ros.StaticTransformBroadcaster()
-        self.JointState, self.DiagnosticArray = JointState, DiagnosticArray
         self.sub = rospy.Subscriber(JOINT_COMMAND_TOPIC, JointState, self._on_command, queue_size=10)
-        self.cameras_stopped = False
         self.commands = 0
         self.rejected = 0
 
@@ -124,70 +102,37 @@ class RosTomatoSim:
             return
         sim = self.sim
         for c in sim.CAMERAS:
-            frame = camera_frame(c)
             rgb, depth = sim.render(c)
-            info = model_to_camera_info(sim.models[c], frame, stamp)
-            self.pub_info[c].publish(info)
-            if c == "eth" and self.depth:
-                self.pub_depth_info.publish(info)
-                self.pub_depth.publish(depth_to_image(depth, stamp, frame, self.depth_encoding))
-            self.pub_img[c].publish(rgb_to_image(rgb, stamp, frame, self.encoding))
+            self._publish_camera(c, sim.models[c], camera_frame(c), stamp, rgb, depth, self.depth_encoding)
 
     def _publish_truth(self, stamp: float) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
         tr = self.sim.truth()
-        st = DiagnosticStatus()
-        st.name = "harvest_servo: sim truth"
-        st.level = DiagnosticStatus.OK
-        st.message = "tomato"
-        st.values = [KeyValue(k, str(v)) for k, v in {
+        self._publish_truth_values(stamp, "harvest_servo: sim truth", "tomato", {
             "t_s": f"{tr.t_s:.4f}", "eih_error_px": f"{tr.eih_error_px:.3f}", "threshold_px": f"{self.threshold_px:g}",
             "gripper_m": ",".join(f"{x:.5f}" for x in tr.gripper_m), "setpoints_applied": str(tr.setpoints),
             "commands_received": str(self.commands), "commands_rejected": str(self.rejected),
-            "moving": str(self.sim.moving), "cameras_stopped": str(self.cameras_stopped)}.items()]
-        arr = self.DiagnosticArray()
-        arr.header.stamp = self.rospy.Time.from_sec(stamp)
-        arr.status = [st]
-        self.pub_truth.publish(arr)
+            "moving": str(self.sim.moving), "cameras_stopped": str(self.cameras_stopped)})
 
     def spin(self) -> int:
-        rospy = self.rospy
         sim = self.sim
         tgt = sim.scene.by_id(sim.scene.intended_target)
-        now = rospy.Time.now().to_sec()
+        now = self.rospy.Time.now().to_sec()
         self.static_tf.sendTransform([
             pose_to_transform(sim.camera_pose("eth"), BASE_FRAME, camera_frame("eth"), now),
             pose_to_transform(SE3(np.eye(3), np.asarray(tgt.centre, float)), BASE_FRAME, "tomato", now)])
         dt = 1.0 / PHYSICS_HZ
         per_frame = max(1, round(PHYSICS_HZ / self.camera_hz))
         per_joint = max(1, round(PHYSICS_HZ / JOINT_STATE_HZ))
-        k = 0
-        t0 = time.monotonic()
-        last_master = t0
-        while not rospy.is_shutdown():
-            stamp = rospy.Time.now().to_sec()
-            if self.stop_after is not None and sim.t >= self.stop_after and not self.cameras_stopped:
-                self.cameras_stopped = True
-                rospy.loginfo("sim: cameras stopped")
+
+        def step(k: int, stamp: float) -> None:
             if k % per_joint == 0:
                 self._publish_joints(stamp)
             if k % per_frame == 0:
                 self._publish_cameras(stamp)
                 self._publish_truth(stamp)
             sim.step(dt)
-            k += 1
-            if self.duration is not None and sim.t >= self.duration:
-                break
-            now_m = time.monotonic()
-            if now_m - last_master > 1.0:
-                last_master = now_m
-                if not master_online():
-                    return 1
-            delay = t0 + k * dt - time.monotonic()  # real time: sim time follows the wall clock
-            if delay > 0:
-                time.sleep(delay)
-        return 0
+
+        return self._run_realtime(dt, lambda: sim.t, step)
 
 
 __all__ = ["DEPTH_ENCODINGS", "JOINT_STATE_HZ", "PHYSICS_HZ", "RosTomatoSim", "command_positions"]
