@@ -189,3 +189,18 @@ def test_steady_jerk_of_a_constant_and_a_parabola():
     assert steady_jerk(t, np.ones((100, 3))) == 0.0
     v = np.stack([t**2, 0 * t, 0 * t], -1)
     assert abs(steady_jerk(t, v) - 2.0) < 1e-6
+
+
+@pytest.mark.parametrize(("lateral_m", "used"), [(0.15, False), (0.03, True)])
+def test_a_hand_detection_off_the_fixed_estimate_is_a_neighbour_not_the_target(lateral_m, used):
+    """The estimator takes the hand detection nearest the fixed camera's projection even while the target is out of
+    the hand image: a neighbour 0.15 m beside the fixed estimate must neither feed the predictor nor set the first
+    (full) offset correction; a detection 3 cm off (a calibration offset) is the target."""
+    ctrl = PredictiveRobustController(MEHTA_CIH, PredictiveRobustGains(), SwitchingConfig(), limits=LIMITS)
+    T, m, cam = 1 / 30, np.array([0.0, 0.0, 0.5]), MEHTA_CIH
+    ctrl.step(_estimate(m, (math.nan, math.nan), math.nan, False, math.nan), _state(np.eye(3), np.zeros(3)), 0.0, T)
+    p = (cam.u0 + cam.fx * lateral_m / 0.5, cam.v0)
+    ctrl.step(_estimate(m, p, 0.5, True, 0.0), _state(np.eye(3), np.zeros(3), t=T), T, T)
+    tr = ctrl.trials[0]
+    assert (tr.offset_events == 1) is used
+    assert abs(tr.predictor.rest_m[0] - (lateral_m if used else 0.0)) < 0.02

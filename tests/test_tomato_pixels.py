@@ -114,3 +114,33 @@ def test_eth_stage_finds_rendered_tomatoes_at_their_true_pixel_and_depth():
         assert checked >= 2
     finally:
         asm.close()
+
+
+LEAF = (41, 107, 31)  # the greenhouse's leaf colour (FOLIAGE, an occluder)
+
+
+def test_confidence_is_how_whole_the_fruit_is_not_its_shape_score():
+    # the seed's 0.8 means "sure this is a whole ripe tomato": the centre-weighted fraction of the fitted disc that
+    # is the blob's own fruit colour; a whole tomato >= 0.8, one half hidden by a leaf < 0.8 (its fit is good)
+    from harvest_servo.perception.tomato_pixels import fruit_confidence
+
+    img = np.zeros((480, 640, 3), np.uint8)
+    cv2.circle(img, (160, 240), 40, RED, -1)  # whole, unoccluded
+    cv2.circle(img, (330, 240), 40, RED, -1)
+    cv2.rectangle(img, (260, 180), (330, 300), LEAF, -1)  # the left half of the second one hidden
+    cv2.circle(img, (520, 240), 40, RED, -1)  # a tomato touching another: each whole in its own circle
+    cv2.circle(img, (598, 240), 38, RED, -1)
+    dets = PixelEihTomatoDetector().detect(Frame("eih", 0.0, CAM, image=img), np.random.default_rng(0))
+    ripe = sorted((d for d in dets if d.label is FruitClass.RIPE), key=lambda d: float(d.centroid_px[0]))
+    assert len(ripe) == 4
+    whole, half = ripe[0], ripe[1]
+    np.testing.assert_allclose(half.centroid_px, (330, 240), atol=3.0)  # the fit recovers the full fruit
+    assert float(whole.confidence) >= 0.8 > float(half.confidence)
+    assert float(ripe[2].confidence) >= 0.8  # touching, not hidden: whole
+    out = [d for d in dets if bool(d.valid)]
+    assert len(out) == 1 and float(out[0].confidence) > 0.8  # the half-hidden one, nearest the centre, is not
+    assert abs(float(out[0].centroid_px[0]) - 330) > 50
+    # the score from the fields of a blob directly
+    blobs = PixelEihTomatoDetector().detector.blobs(img, None, np.random.default_rng(0))
+    conf = sorted((float(b.centroid_px[0]), fruit_confidence(b, img.shape)) for b in blobs)
+    assert conf[0][1] >= 0.9 and conf[1][1] < 0.8

@@ -67,7 +67,10 @@ class PredictiveRobustGains:
     cap on the approach feedback; ``actuation_delay_s``; ``offset_gain`` ``kappa`` of the cumulative compensation;
     ``hand_sigma_px`` the hand camera's centroid noise; ``fixed_sigma_m`` the fixed camera's position noise;
     ``handover_s`` how long without a usable hand frame before the fixed camera feeds the predictor again;
-    ``coast_s`` how long the translation coasts on the prediction without a hand frame (then TARGET_LOST)."""
+    ``coast_s`` how long the translation coasts on the prediction without a hand frame (then TARGET_LOST);
+    ``association_gate_m`` the association gate: a hand frame is the target's only if its centroid's ray passes
+    within this distance (m, lateral, at the reference's depth) of the target's reference position at the capture
+    time (the prediction, or before any the offset-compensated fixed-camera estimate); ``inf`` disables it."""
 
     k_w: float = 12.0
     gamma_w: float = 0.5
@@ -86,6 +89,7 @@ class PredictiveRobustGains:
     fixed_sigma_m: float = 0.01
     handover_s: float = 0.3
     coast_s: float = 0.3
+    association_gate_m: float = 0.08
 
     def __post_init__(self) -> None:
         for name in ("k_w", "k_lateral", "k_depth", "v_approach_max", "hand_sigma_px", "fixed_sigma_m"):
@@ -99,6 +103,7 @@ class PredictiveRobustGains:
         require_range("offset_gain", self.offset_gain, 0.0, 1.0)
         require_range("handover_s", self.handover_s, 0.0, 1e3)
         require_range("coast_s", self.coast_s, 0.0, 1e3)
+        require_positive("association_gate_m", self.association_gate_m)
 
 
 def robust_term(e: np.ndarray, gamma: float, eps: float) -> np.ndarray:
@@ -244,7 +249,7 @@ class PredictiveRobustController:
             in_view = (valid and finite and z > 0 and m <= p[0] <= cam.width - m and m <= p[1] <= cam.height - m)
             if in_view:
                 m_hand = self._hand_position(tr, p, z, stamp)
-                if m_hand is not None and np.all(np.isfinite(m_hand)):
+                if m_hand is not None and np.all(np.isfinite(m_hand)) and self._associated(tr, m_hand, stamp):
                     self._hand_update(tr, m_hand, z, stamp, t)
         elif valid and not (bool(np.all(np.isfinite(p))) and math.isfinite(z)):
             invalid = True
@@ -325,6 +330,38 @@ class PredictiveRobustController:
             e_v2 = g.alpha * X[2] - cfg.z_d
         v_c, w_c, status = limit_twist(v_c, w_c, self.limits, status)
         return v_c, w_c, status, e_w, e_v1, e_v2
+
+    def _associated(self, tr: _Trial, m_hand: np.ndarray, stamp: float) -> bool:
+        """Whether the hand frame (fruit position ``m_hand``, base frame, captured at ``stamp``) is the target's:
+        its centroid's ray passes within ``association_gate_m`` of the reference at the reference's depth. The
+        reference is the predictor's position at ``stamp``, or before its first update the offset-compensated
+        fixed-camera estimate; with neither the frame is accepted. Only the ray is tested (the centroid is
+        reliable; the size-based depth of an occluded or clipped silhouette is not), so the calibration offset's
+        lateral part, not its depth part, must stay within the gate.
+
+        Why: the estimator takes the hand detection nearest the fixed camera's projection, also while the target
+        is outside the hand image (before the rotation has turned the camera to it) or hidden: that detection is a
+        neighbour. Fed to the predictor, and to the first, full (``kappa = 1``) offset correction, it would move
+        the pointing to the neighbour, which keeps it the detection nearest the projection: the approach locks on
+        the neighbour."""
+        pose = tr.pose_at(stamp)
+        if pose is None:
+            return True
+        if tr.predictor.initialised:
+            ref = tr.predictor.predict(stamp).position_m
+        else:
+            m_f = tr.fixed_at(stamp)
+            if m_f is None:
+                return True
+            ref = m_f + tr.offset
+        if not np.all(np.isfinite(ref)):
+            return True
+        R, c = pose
+        X, Xh = R.T @ (ref - c), R.T @ (m_hand - c)
+        if X[2] <= 0.0 or Xh[2] <= 0.0:
+            return False
+        miss = Xh[:2] * (X[2] / Xh[2]) - X[:2]
+        return float(np.hypot(miss[0], miss[1])) <= self.gains.association_gate_m
 
     def _hand_update(self, tr: _Trial, m_hand: np.ndarray, z: float, stamp: float, t: float) -> None:
         """Feed a hand-camera position (captured at ``stamp``) to the predictor, and the cumulative offset

@@ -8,9 +8,12 @@ unchanged.
   (:mod:`~harvest_servo.perception.color_detector`, presets ``TOMATO_RIPE`` / ``TOMATO_UNRIPE``, leaves as
   occluders) on ``frame.image``; per blob a :class:`~harvest_servo.perception.tomato_detector.FruitDetection`:
   centroid = the blob's centre (the boundary-fitted centre of the full fruit where it is occluded, px), label
-  ripe / unripe, ``confidence`` = the colour detector's (solidity x fit quality, in [0, 1]; it stands for the
-  seed's YOLOv5 score), ``diameter_px`` = the major full axis, ``depth_m`` = the seed's "median depth over the
-  fruit's mask" made robust (:func:`mask_depth_m`: the dominant depth mode of the mask's pixels, so leaf or
+  ripe / unripe, ``confidence`` = :func:`fruit_confidence` (how sure the pixels make it that this is a whole
+  fruit, on the scale of the seed's YOLOv5 score and its 0.8: the centre-weighted fraction of the fitted full-fruit
+  disc that is the blob's own fruit colour, as the detector model's ``c_clear - k_occ w_occ``; not the colour
+  detector's shape score, solidity x fit quality, which splits touching unoccluded fruit at 0.3-0.6 and gives a
+  well-fitted half-hidden fruit ~1), ``diameter_px`` = the major full axis, ``depth_m`` = the seed's "median depth
+  over the fruit's mask" made robust (:func:`mask_depth_m`: the dominant depth mode of the mask's pixels, so leaf or
   background pixels that leak into the mask do not move it, and its median over the mask's centre,
   ``inner_fraction`` of the radius: the front surface, the depth at the centroid that the model's read-out gives
   and the back-projection (1)-(3) with its standoff and approach distances expects). Sect. IV-A's selection
@@ -49,8 +52,9 @@ from harvest_servo.perception.color_detector import (
 from harvest_servo.perception.tomato_detector import FruitDetection, FruitView, OccluderKind, OcclusionDetectorModel
 from harvest_servo.stages.records import Detection, Frame, FruitClass
 
-__all__ = ["PixelEihTomatoDetector", "PixelEthTomatoDetector", "PixelTomatoParameters", "TomatoPerception",
-           "blob_fruit_id", "mask_depth_m", "pixel_tomato_stages"]
+__all__ = ["CONFIDENCE_CLEAR", "CONFIDENCE_OCCLUSION_SLOPE", "CONFIDENCE_SIGMA", "PixelEihTomatoDetector",
+           "PixelEthTomatoDetector", "PixelTomatoParameters", "TomatoPerception", "blob_fruit_id", "fruit_confidence",
+           "mask_depth_m", "pixel_tomato_stages"]
 
 
 class TomatoPerception(Enum):
@@ -118,6 +122,61 @@ def mask_depth_m(depths: np.ndarray, gap_m: float = 0.01, inner: np.ndarray | No
     return float(np.median(mode))
 
 
+#: The pixel detector's confidence on a whole, unoccluded ripe tomato (the model's ``confidence_clear``, drawn per
+#: fruit in 0.86-0.97) and the confidence it loses per unit of centre-weighted hidden fraction (its ``k_occ``) on
+#: the unit disc with its centre weighting of width ``sigma``: a whole fruit scores 0.95, one hidden over more than
+#: ~17 % of its centre-weighted disc falls to 0.8 and below, a half-hidden one to ~0.5.
+CONFIDENCE_CLEAR = 0.95
+CONFIDENCE_OCCLUSION_SLOPE = 0.9
+CONFIDENCE_SIGMA = 0.5
+
+
+def fruit_confidence(blob: Blob, image_shape: tuple[int, ...], *, clear: float = CONFIDENCE_CLEAR,
+                     slope: float = CONFIDENCE_OCCLUSION_SLOPE, sigma: float = CONFIDENCE_SIGMA) -> float:
+    """How sure the pixels make it that ``blob`` is a whole fruit, on the scale of the seed's 0.8 (the detector
+    model's ``c = c_clear - k_occ w_occ``, :mod:`~harvest_servo.perception.tomato_detector`): ``w_occ`` is the
+    centre-weighted fraction (weights ``exp(-rho^2 / (2 sigma^2))``, ``rho`` = distance / radius) of the blob's
+    fitted full-fruit disc (centre ``centroid_px``, radius a quarter of the two full axes' sum) that is *not* the
+    blob's own fruit-coloured pixels: hidden by a leaf, a stem, another fruit, or outside the image. A disc that
+    does not hold the blob (a fit too small for it, a shape that is no fruit's) is discounted by the fraction of
+    the blob's pixels outside it. In [0, 1]; 0 for a blob without a finite fit."""
+    c = np.asarray(blob.centroid_px, float)
+    ax = np.asarray(blob.axes_px, float)
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(ax))):
+        return 0.0
+    r = 0.25 * float(ax[0] + ax[1])
+    if r <= 0.5:
+        return 0.0
+    x0, x1 = int(np.floor(c[0] - r)), int(np.ceil(c[0] + r)) + 1
+    y0, y1 = int(np.floor(c[1] - r)), int(np.ceil(c[1] + r)) + 1
+    uu = (np.arange(x0, x1, dtype=float) - c[0]) / r
+    vv = (np.arange(y0, y1, dtype=float) - c[1]) / r
+    rho2 = vv[:, None] ** 2 + uu[None, :] ** 2
+    disc = rho2 <= 1.0
+    w = np.where(disc, np.exp(-rho2 / (2.0 * sigma * sigma)), 0.0)
+    # the blob's own pixels over the disc's window (pixels outside the image or the blob's box: not the fruit's)
+    own = np.zeros(disc.shape, bool)
+    u0, v0, bw, bh = blob.bbox
+    H, W = int(image_shape[0]), int(image_shape[1])
+    a0, b0 = max(x0, u0, 0), max(y0, v0, 0)
+    a1, b1 = min(x1, u0 + bw, W), min(y1, v0 + bh, H)
+    if a0 < a1 and b0 < b1:
+        own[b0 - y0:b1 - y0, a0 - x0:a1 - x0] = blob.mask[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
+    total = float(w.sum())
+    if total <= 0:
+        return 0.0
+    hidden = float(w[disc & ~own].sum()) / total
+    # the blob's pixels the disc (grown by 1.5 px) leaves out
+    m = np.asarray(blob.mask, bool)
+    n = int(np.count_nonzero(m))
+    spill = 0.0
+    if n:
+        rr, cc = np.nonzero(m)
+        d = np.hypot(cc + u0 - c[0], rr + v0 - c[1])
+        spill = float(np.count_nonzero(d > r + 1.5)) / n
+    return float(np.clip((clear - slope * hidden) * (1.0 - spill), 0.0, 1.0))
+
+
 def blob_fruit_id(blob: Blob, views: Sequence[FruitView]) -> int:
     """The index into ``views`` of the fruit whose visible silhouette samples fall most often inside the blob's
     mask (-1 when none does): simulation bookkeeping, never used for control."""
@@ -137,7 +196,8 @@ def blob_fruit_id(blob: Blob, views: Sequence[FruitView]) -> int:
 
 
 class _PixelTomatoStage:
-    """The colour detector and the bookkeeping shared by both stages."""
+    """The colour detector and the bookkeeping shared by both stages; ``fruit_confidence`` (default True): the
+    records' confidence is :func:`fruit_confidence`, else the colour detector's shape score (the former one)."""
 
     def __init__(self, params: PixelTomatoParameters | None = None) -> None:
         self.params = params or PixelTomatoParameters()
@@ -145,6 +205,7 @@ class _PixelTomatoStage:
         self.detector = ColorDetector(classes=(p.ripe, p.unripe), occluders=tuple(p.occluders),
                                       min_area_px=p.min_area_px)
         self.model = OcclusionDetectorModel()
+        self.fruit_confidence = True
 
     def _records(self, frame: Frame, rng: np.random.Generator, *, with_depth: bool
                  ) -> tuple[list[FruitDetection], list[FruitView]]:
@@ -153,6 +214,7 @@ class _PixelTomatoStage:
             return [], list(getattr(frame, "views", ()))
         views = list(getattr(frame, "views", ()))
         depth = frame.depth if with_depth else None
+        image_shape = np.shape(frame.image)
         out: list[FruitDetection] = []
         matched: set[int] = set()
         for b in self.detector.blobs(frame.image, None, rng):
@@ -172,9 +234,10 @@ class _PixelTomatoStage:
                 matched.add(i)
                 fid, occ = views[i].fruit_id, self.model.assess(views[i]).occluder
             diameter = float(np.max(b.axes_px)) if np.all(np.isfinite(b.axes_px)) else float("nan")
+            conf = fruit_confidence(b, image_shape) if self.fruit_confidence else float(b.confidence)
             out.append(FruitDetection(np.asarray(b.centroid_px, float).copy(), float(b.area_px2), True,
                                       axes_px=np.asarray(b.axes_px, float).copy(),
-                                      confidence=float(b.confidence), label=b.label,
+                                      confidence=conf, label=b.label,
                                       visible_fraction=float(min(1.0, b.visible_area_px2 / b.area_px2)),
                                       fruit_id=fid, depth_m=z, diameter_px=diameter, reported=True,
                                       occluder=occ))
