@@ -13,7 +13,7 @@ from harvest_servo.config.load import load_config
 from harvest_servo.config.schema import FAULT_SECTIONS
 from harvest_servo.geometry.twist import Twist
 from harvest_servo.runner import Runner
-from harvest_servo.runs.execute import COMPATIBLE
+from harvest_servo.runs.execute import COMPATIBLE, execute
 from harvest_servo.stages.records import Command, CommandKind, JointCommand, RobotState, Status
 from harvest_servo.sweeps import stress
 from harvest_servo.sweeps.stress import (
@@ -21,7 +21,6 @@ from harvest_servo.sweeps.stress import (
     StressDirError,
     StressSpec,
     StressSpecError,
-    command_tap,
     deterministic,
     draw_config,
     run_stress,
@@ -178,16 +177,16 @@ def test_command_counter_counts_nan_and_over_limit_commands():
     assert arm.over_limit_commands == 1 and scara.over_limit_commands == 1 and scara.count(Status.HALTED) == 1
 
 
-def test_command_tap_sees_every_tick_and_is_removed_after_a_failure():
+def test_the_tap_sees_every_tick_and_changes_nothing():
     original = Runner.run
     cfg = load_config("mehta2016", ["duration_s=0.1", "physics_rate_hz=1000", "controller.rate_hz=100",
                                     "cameras.hand.rate_hz=100", "cameras.fixed.rate_hz=100"])
     rec = stress_trial(cfg)
     assert rec["ticks"] == 11 and rec["outcome"] == "timed_out" and rec["max_w_rad_s"] > 0
-    assert Runner.run is original
-    with pytest.raises(RuntimeError), command_tap(CommandCounter(1.0, 1.0)):
-        raise RuntimeError
-    assert Runner.run is original
+    assert Runner.run is original  # the tap goes through the run's recorder, nothing is patched
+    tap = CommandCounter(1.0, 1.0)
+    assert execute(cfg, log=False, tap=tap).metrics == execute(cfg, log=False).metrics
+    assert tap.ticks == 11
 
 
 def test_cli_stress_runs_and_refuses_bad_input(tmp_path, capsys):

@@ -84,32 +84,19 @@ def mujoco_law(setup: Any, cfg: RunConfig) -> Any:
     """The controller ``cfg.controller.kind`` names for the grove's approach (``setup``: the
     :class:`~harvest_servo.worlds.mj.citrus_world.MjCitrusSetup`), halting at the IR switch; ``None`` for the
     robust and non-robust laws (the approach's own rotate-then-translate with the configuration's gains)."""
-    from harvest_servo.config.presets import to_predictive_gains, to_sway_model, to_switching
-    from harvest_servo.control.dual_camera_citrus import DualCameraCitrus, DualCameraCitrusConfig
-    from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
-    from harvest_servo.control.predictive_robust import PredictiveRobustController
-    from harvest_servo.runs.citrus import _fruit_baseline
+    from harvest_servo.config.presets import to_switching
+    from harvest_servo.runs.citrus import citrus_controller
 
     kind = cfg.controller.kind
     if kind in ("robust_citrus", "nonrobust_citrus"):
         return None
-    cam = setup.hand_camera
+    if kind not in MUJOCO_KINDS:
+        raise ConfigurationError(f"controller.kind = {kind!r} does not run in the MuJoCo grove; choose from "
+                                 f"{list(MUJOCO_KINDS)}")
     switching = replace(to_switching(cfg), halt_on_proximity=True)
-    limits = approach_limits(cfg)
-    if kind == "predictive_robust":
-        return PredictiveRobustController(cam, to_predictive_gains(cfg), switching, 1, model=to_sway_model(cfg),
-                                          limits=limits)
-    if kind in ("fruit_ibvs", "fruit_pbvs"):
-        return _fruit_baseline(cfg, cam, switching, 1, limits)
-    if kind == "dual_camera_citrus":  # as runs.citrus, the ETH camera the grove's fixed camera
-        ib = cfg.controller.ibvs
-        speed = min(cfg.controller.predictive.v_approach_max_m_s, limits.v_max)
-        dc = DualCameraCitrusConfig(DualCameraIbvsConfig(gain=ib.dual_camera_gain),
-                                    max_iterations=ib.dual_camera_max_iterations, speed_m_s=speed)
-        return DualCameraCitrus(cam, dc, switching, 1, eth_camera=setup.fixed_camera,
-                                alpha=cfg.controller.gains.alpha, limits=limits)
-    raise ConfigurationError(f"controller.kind = {kind!r} does not run in the MuJoCo grove; choose from "
-                             f"{list(MUJOCO_KINDS)}")
+    # the ETH role of the dual-camera IBVS is the grove's fixed camera
+    return citrus_controller(cfg, setup.hand_camera, switching, 1, approach_limits(cfg),
+                             eth_camera=setup.fixed_camera)
 
 
 def _factory(cfg: RunConfig) -> Any:
@@ -120,7 +107,7 @@ def run_mujoco_trial(trial: MjBenchTrial) -> dict[str, Any]:
     """One MuJoCo trial's metrics (module docstring); deterministic in ``trial``."""
     from harvest_servo.robots.panda import panda
     from harvest_servo.runs.field_case import steady_jerk
-    from harvest_servo.runs.simulate_citrus import START_CAMERA, CitrusSimulation, _cameras, _episode
+    from harvest_servo.runs.simulate_citrus import START_CAMERA, CitrusSimulation, approach_cameras, run_episode
     from harvest_servo.stages.records import Status
     from harvest_servo.worlds.arm_world import place_arm_for_camera
     from harvest_servo.worlds.mj.arm import PANDA_CAM_IN_FLANGE
@@ -142,9 +129,9 @@ def run_mujoco_trial(trial: MjBenchTrial) -> dict[str, Any]:
                           physics_dt=1.0 / sim.physics_hz, z_prox=z_d)
     q0 = place_arm_for_camera(panda(), PANDA_CAM_IN_FLANGE, START_CAMERA)
     world = MjCitrusWorld(setup, target, q0, wind=sim.wind)
-    cams = _cameras(sim, setup)
+    cams = approach_cameras(sim, setup)
     try:
-        _, rec, _, world = _episode(sim, setup, world, cams, target, q0, cfg)
+        _, rec, _, world = run_episode(sim, setup, world, cams, target, q0, cfg)
     finally:
         for c in cams:
             c.close()

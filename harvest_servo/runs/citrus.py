@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from harvest_servo.cameras.pinhole import PinholeCamera
 from harvest_servo.config.load import ConfigKeyError, fault_problems
 from harvest_servo.config.presets import (
     camera_section,
@@ -41,6 +42,7 @@ from harvest_servo.config.presets import (
 )
 from harvest_servo.config.schema import RunConfig, fault_models
 from harvest_servo.control.predictive_robust import PredictiveRobustController
+from harvest_servo.control.rotate_then_translate import RotateThenTranslate, SwitchingConfig
 from harvest_servo.experiments.mehta2016.arm import ArmCameraBody, ArmTwistRobot
 from harvest_servo.faults.compose import with_faults
 from harvest_servo.geometry.se3 import SE3
@@ -58,9 +60,12 @@ from harvest_servo.robots.panda import panda
 from harvest_servo.runs.result import RunResult
 from harvest_servo.safety.acceleration import JointAccelerationLimits
 from harvest_servo.safety.collision import ChainCapsules
-from harvest_servo.safety.servo_safety import build_safety_stage, completed_safety_configured
+from harvest_servo.safety.limits import TwistLimits
+from harvest_servo.safety.servo_safety import build_safety_stage
 from harvest_servo.safety.singularity import camera_jacobian
 from harvest_servo.scenarios.citrus import citrus_runner
+from harvest_servo.stages.controller import Controller
+from harvest_servo.stages.recorder import Recorder, with_tap
 from harvest_servo.stages.records import Command, JointCommand, Phase, RobotState, Status
 from harvest_servo.worlds.arm_world import ArmCameraWorld, place_arm_for_camera
 from harvest_servo.worlds.citrus_collision import CitrusSceneDistance, camera_sphere, obstacle_capsules
@@ -175,47 +180,53 @@ def citrus_log(cfg: RunConfig, trace: Trace, rec: CitrusLogRecorder, chain: Kine
                    "seed": str(cfg.seed)})
 
 
-def _fruit_baseline(cfg: RunConfig, cam: Any, switching: Any, batch: int, limits: Any) -> Any:
-    """``controller.kind`` fruit_ibvs / fruit_pbvs with ``controller.ibvs``'s gain (``adaptive`` if set, else
-    ``lambda_``) and interaction matrix, ``alpha`` of ``controller.gains``."""
-    from harvest_servo.control.fruit_ibvs import FruitIbvs, FruitIbvsGains
-    from harvest_servo.control.fruit_pbvs import FruitPbvs, FruitPbvsGains
-
+def citrus_controller(cfg: RunConfig, cam: PinholeCamera, switching: SwitchingConfig, batch: int,
+                      limits: TwistLimits, *, eth_camera: PinholeCamera | None = None) -> Controller:
+    """The law ``cfg.controller.kind`` names on a citrus hand camera ``cam``, for the kinematic runs and the MuJoCo
+    grove alike: the seed's rotate-then-translate with ``controller.gains`` (robust / non-robust); ours
+    (``predictive_robust``: ``controller.predictive``, the sway model of ``world.motion``); the classic baselines on
+    the fruit (``fruit_ibvs`` / ``fruit_pbvs``: ``controller.ibvs``'s gain — ``adaptive`` if set, else ``lambda_`` —
+    and interaction matrix, ``alpha`` of ``controller.gains``); Wang's discrete dual-camera IBVS on the free flyer
+    (``dual_camera_citrus``: ``controller.ibvs``'s gain and iteration cap, ``eth_camera`` as the virtual ETH camera,
+    moving at ours' approach bound ``controller.predictive.v_approach_max_m_s`` within ``limits.v_max``, so that the
+    benchmark compares the strategies on the same robot)."""
+    kind = cfg.controller.kind
+    if kind in ("robust_citrus", "nonrobust_citrus"):
+        return RotateThenTranslate(cam, to_robust_gains(cfg), switching, batch)
+    if kind == "predictive_robust":  # ours: the same stages, our controller in place of (12)+(20)+(23)
+        return PredictiveRobustController(cam, to_predictive_gains(cfg), switching, batch, model=to_sway_model(cfg),
+                                          limits=limits)
     ib = cfg.controller.ibvs
-    gain = tuple(ib.adaptive) if ib.adaptive is not None else ib.lambda_
     alpha = cfg.controller.gains.alpha
-    if cfg.controller.kind == "fruit_ibvs":
-        return FruitIbvs(cam, FruitIbvsGains(gain, ib.interaction, alpha), switching, batch, limits=limits)
-    return FruitPbvs(cam, FruitPbvsGains(gain, alpha), switching, batch, limits=limits)
+    if kind in ("fruit_ibvs", "fruit_pbvs"):
+        from harvest_servo.control.fruit_ibvs import FruitIbvs, FruitIbvsGains
+        from harvest_servo.control.fruit_pbvs import FruitPbvs, FruitPbvsGains
+
+        gain = tuple(ib.adaptive) if ib.adaptive is not None else ib.lambda_
+        if kind == "fruit_ibvs":
+            return FruitIbvs(cam, FruitIbvsGains(gain, ib.interaction, alpha), switching, batch, limits=limits)
+        return FruitPbvs(cam, FruitPbvsGains(gain, alpha), switching, batch, limits=limits)
+    if kind == "dual_camera_citrus":
+        from harvest_servo.control.dual_camera_citrus import DualCameraCitrus, DualCameraCitrusConfig
+        from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
+
+        speed = min(cfg.controller.predictive.v_approach_max_m_s, limits.v_max)
+        dc = DualCameraCitrusConfig(DualCameraIbvsConfig(gain=ib.dual_camera_gain),
+                                    max_iterations=ib.dual_camera_max_iterations, speed_m_s=speed)
+        return DualCameraCitrus(cam, dc, switching, batch, eth_camera=eth_camera, alpha=alpha, limits=limits)
+    raise ConfigKeyError([("controller.kind", f"{kind!r} is not a citrus controller")])
 
 
-def _dual_camera(cfg: RunConfig, cam: Any, switching: Any, batch: int, limits: Any) -> Any:
-    """``controller.kind`` dual_camera_citrus (:mod:`harvest_servo.control.dual_camera_citrus`): Wang's gain and
-    iteration cap of ``controller.ibvs``, the fixed camera's intrinsics for the virtual ETH camera, ``alpha`` of
-    ``controller.gains``; the move speed is ours' approach bound ``controller.predictive.v_approach_max_m_s``
-    (within ``safety.v_max_m_s``), so the benchmark compares the strategies on the same robot."""
-    from harvest_servo.control.dual_camera_citrus import DualCameraCitrus, DualCameraCitrusConfig
-    from harvest_servo.control.dual_camera_ibvs import DualCameraIbvsConfig
-
-    ib = cfg.controller.ibvs
-    speed = min(cfg.controller.predictive.v_approach_max_m_s, cfg.safety.v_max_m_s)
-    dc = DualCameraCitrusConfig(DualCameraIbvsConfig(gain=ib.dual_camera_gain),
-                                max_iterations=ib.dual_camera_max_iterations, speed_m_s=speed)
-    eth = to_camera(cfg, "fixed") if "fixed" in cfg.cameras else None
-    return DualCameraCitrus(cam, dc, switching, batch, eth_camera=eth, alpha=cfg.controller.gains.alpha,
-                            limits=limits)
-
-
-def _scene_distance(cfg: RunConfig, world: CitrusWorld, arm_body: Any) -> CitrusSceneDistance | None:
+def _scene_distance(cfg: RunConfig, arm_body: Any) -> CitrusSceneDistance | None:
     """The collision rule's distance provider when ``safety.collision_decelerate_m`` is set: the fruit's stem and
     ``world.obstacles`` against the camera sphere (free flyer) or the Panda's link capsules plus the camera sphere,
-    radii of ``world.collision_geometry`` (mm -> m)."""
+    radii of ``world.collision_geometry`` (mm -> m); bound to the world the runner steps once it exists."""
     if cfg.safety.collision_decelerate_m is None:
         return None
     g = cfg.world.collision_geometry
     sphere = camera_sphere(g.camera_radius_mm / 1000.0)
     robot: Any = sphere if arm_body is None else ChainCapsules(arm_body.arm.chain, g.link_radius_mm / 1000.0, sphere)
-    return CitrusSceneDistance(world, robot, obstacle_capsules(cfg.world.obstacles), g.stem_radius_mm / 1000.0,
+    return CitrusSceneDistance(None, robot, obstacle_capsules(cfg.world.obstacles), g.stem_radius_mm / 1000.0,
                                g.cutoff_mm / 1000.0)
 
 
@@ -228,10 +239,11 @@ def citrus_faults(cfg: RunConfig) -> tuple[Any, ...]:
     return fault_models(cfg, CITRUS_CAMERA_STAGES)
 
 
-def run_citrus_config(cfg: RunConfig, *, log: bool = True, progress: bool = False) -> RunResult:
+def run_citrus_config(cfg: RunConfig, *, log: bool = True, progress: bool = False,
+                      tap: Recorder | None = None) -> RunResult:
     """One closed-loop run of ``cfg`` (world ``citrus_kinematic``); the noise draws from ``default_rng(cfg.seed)``.
 
-    ``log=False`` keeps no time series beyond what the metrics need (a sweep's trial)."""
+    ``log=False`` keeps no time series beyond what the metrics need (a sweep's trial); ``tap`` sees every tick too."""
     cam = to_camera(cfg, "hand")
     gains = to_robust_gains(cfg)
     switching = to_switching(cfg)
@@ -267,27 +279,24 @@ def run_citrus_config(cfg: RunConfig, *, log: bool = True, progress: bool = Fals
                                                                     "pose of the camera)")])
         P = to_pose(cfg, "hand")
         kw["camera_pose0"] = SE3(P.R[None], P.t[None])
-    runner = citrus_runner(scene, cam, gains, switching, timing, limits=limits, fixed_camera=fixed, recorder=rec,
-                           depth_range_m=tuple(cfg.estimator.depth_range_m), **kw)
-    if cfg.controller.kind == "predictive_robust":  # ours: the same stages, our controller in place of (12)+(20)+(23)
-        runner.controller = PredictiveRobustController(cam, to_predictive_gains(cfg), switching, scene.batch,
-                                                       model=to_sway_model(cfg), limits=limits)
-    elif cfg.controller.kind in ("fruit_ibvs", "fruit_pbvs"):  # the classic baselines on the fruit
-        runner.controller = _fruit_baseline(cfg, cam, switching, scene.batch, limits)
-    elif cfg.controller.kind == "dual_camera_citrus":  # Wang's discrete dual-camera IBVS on the free flyer
-        runner.controller = _dual_camera(cfg, cam, switching, scene.batch, limits)
-    distance = _scene_distance(cfg, runner.world, kw.get("body"))
-    if completed_safety_configured(cfg.safety) or cfg.safety.joint_accel_max_rad_s2 is not None:
-        runner.safety = build_safety_stage(limits, cfg.safety, jacobian=None if chain is None
-                                           else camera_jacobian(chain, cam_in_flange), distance=distance)
-        if cfg.safety.joint_accel_max_rad_s2 is not None:
-            if chain is None:
-                raise ConfigKeyError([("safety.joint_accel_max_rad_s2", "is set but the free flyer has no joints; "
-                                                                        "unset it or use robot.kind = panda")])
-            runner.safety.joint_acceleration = JointAccelerationLimits(
-                np.full(chain.n, float(cfg.safety.joint_accel_max_rad_s2)))
+    controller = citrus_controller(cfg, cam, switching, scene.batch, limits,
+                                   eth_camera=to_camera(cfg, "fixed") if "fixed" in cfg.cameras else None)
+    distance = _scene_distance(cfg, kw.get("body"))
+    joint_accel = None
+    if cfg.safety.joint_accel_max_rad_s2 is not None:
+        if chain is None:
+            raise ConfigKeyError([("safety.joint_accel_max_rad_s2", "is set but the free flyer has no joints; "
+                                                                    "unset it or use robot.kind = panda")])
+        joint_accel = JointAccelerationLimits(np.full(chain.n, float(cfg.safety.joint_accel_max_rad_s2)))
+    safety = build_safety_stage(limits, cfg.safety, jacobian=None if chain is None
+                                else camera_jacobian(chain, cam_in_flange), distance=distance,
+                                joint_acceleration=joint_accel)
+    runner = citrus_runner(scene, cam, gains, switching, timing, limits=limits, fixed_camera=fixed,
+                           recorder=with_tap(rec, tap),
+                           depth_range_m=tuple(cfg.estimator.depth_range_m), controller=controller, safety=safety,
+                           **kw)
     runner = with_faults(runner, citrus_faults(cfg), cfg.seed)
-    if distance is not None:  # a fault (a gust) may have replaced the world: read the truth of the one stepped
+    if distance is not None:  # the world the runner steps (a fault, a gust, may have replaced the scenario's)
         distance.bind(runner.world)
     summary = runner.run(np.random.default_rng(cfg.seed), progress=progress)
     trace = summary.record

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from harvest_servo.config.load import ConfigKeyError
 from harvest_servo.config.schema import RunConfig
 from harvest_servo.runs.result import RunResult
+from harvest_servo.stages.recorder import Recorder
 
 #: world kind -> (robot kinds, controller kinds)
 COMPATIBLE: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -54,11 +55,12 @@ def _builder(kind: str) -> Callable[..., RunResult]:
     return run_visp_config
 
 
-def execute(cfg: RunConfig, *, log: bool = True, progress: bool = False) -> RunResult:
+def execute(cfg: RunConfig, *, log: bool = True, progress: bool = False, tap: Recorder | None = None) -> RunResult:
     """Run ``cfg`` once. ``log=False`` keeps only the metrics (a sweep's trial); the result is a function of
-    ``cfg`` alone (its ``seed`` seeds every random draw)."""
+    ``cfg`` alone (its ``seed`` seeds every random draw). ``tap``: a recorder that sees every controller tick beside
+    the run's own (:class:`~harvest_servo.stages.recorder.TeeRecorder`; the runs on the runner: citrus, tomato)."""
     check_kinds(cfg)
-    return _builder(cfg.world.kind)(cfg, log=log, progress=progress)
+    return _builder(cfg.world.kind)(cfg, log=log, progress=progress, tap=tap)
 
 
 __all__ = ["COMPATIBLE", "check_kinds", "execute"]

@@ -245,7 +245,7 @@ class _Recorder:
         return None
 
 
-def _cameras(sim: CitrusSimulation, setup: MjCitrusSetup) -> tuple[MjCamera, MjCamera]:
+def approach_cameras(sim: CitrusSimulation, setup: MjCitrusSetup) -> tuple[MjCamera, MjCamera]:
     """The hand and fixed cameras: segmentation (and RGB for the video or the colour detector); the visible
     fraction's extra pass is not needed by the controller. Their renderers live as long as the world's model."""
     period = 1.0 / sim.camera_hz
@@ -257,8 +257,10 @@ def _cameras(sim: CitrusSimulation, setup: MjCitrusSetup) -> tuple[MjCamera, MjC
     return hand, fixed
 
 
-def _episode(sim: CitrusSimulation, setup: MjCitrusSetup, world: MjCitrusWorld, cams: tuple[MjCamera, MjCamera],
-             target: int, q0: np.ndarray, cfg: RunConfig) -> tuple[FruitOutcome, _Recorder, float, MjCitrusWorld]:
+def run_episode(sim: CitrusSimulation, setup: MjCitrusSetup, world: MjCitrusWorld, cams: tuple[MjCamera, MjCamera],
+                target: int, q0: np.ndarray, cfg: RunConfig) -> tuple[FruitOutcome, _Recorder, float, MjCitrusWorld]:
+    """One approach of ``sim`` to grove fruit ``target`` on ``world`` with ``cams`` (:func:`approach_cameras`):
+    the outcome, the per-tick recorder, the wall time and the world stepped."""
     world.set_target(target)
     period = 1.0 / sim.camera_hz
     hand, fixed = cams
@@ -355,12 +357,12 @@ def simulate_citrus(sim: CitrusSimulation, *, progress: bool = False) -> Simulat
     t_start = time.perf_counter()
     t_setup = time.perf_counter()
     world = MjCitrusWorld(setup, targets[0] if targets else 0, q0, wind=sim.wind)
-    cams = _cameras(sim, setup)
+    cams = approach_cameras(sim, setup)
     walls.append(time.perf_counter() - t_setup)
     for i in targets:
         if progress:
             print(f"fruit {i}: approaching", flush=True)
-        outcome, rec, wall, world = _episode(sim, setup, world, cams, i, q0, cfg)
+        outcome, rec, wall, world = run_episode(sim, setup, world, cams, i, q0, cfg)
         offsets.append(sim_t)
         sim_t += rec.rows[-1]["t"] + 1.0 / sim.camera_hz
         episodes.append((outcome, rec, world))
@@ -398,7 +400,9 @@ __all__ = [
     "START_CAMERA",
     "CitrusSimulation",
     "StopWhenHalted",
+    "approach_cameras",
     "approach_perception",
     "approach_stages",
+    "run_episode",
     "simulate_citrus",
 ]

@@ -34,6 +34,7 @@ from harvest_servo.geometry.se3 import SE3
 from harvest_servo.logs.runlog import FruitSeries, RunLog, ScalarSeries, StatusSeries, TransformSeries, camera_frame
 from harvest_servo.runs.result import RunResult, finite_or_none
 from harvest_servo.scenarios.tomato import TomatoPlacement
+from harvest_servo.stages.recorder import Recorder, with_tap
 from harvest_servo.stages.records import Command, JointCommand, RobotState
 from harvest_servo.worlds.tomato_log import CameraRole, Capture, HarvestStage, entry_times
 from harvest_servo.worlds.tomato_scene import sample_scene
@@ -95,8 +96,10 @@ def apply_tomato_faults(placement: TomatoPlacement, cfg: RunConfig) -> None:
     placement.perception = dict(stages.perception)
 
 
-def run_tomato_config(cfg: RunConfig, *, log: bool = True, progress: bool = False) -> RunResult:
-    """One harvest event of ``cfg`` (world ``tomato_kinematic``)."""
+def run_tomato_config(cfg: RunConfig, *, log: bool = True, progress: bool = False,
+                      tap: Recorder | None = None) -> RunResult:
+    """One harvest event of ``cfg`` (world ``tomato_kinematic``); ``tap`` sees every tick of it (of the sampled
+    scenes without a target too)."""
     del progress  # one event takes milliseconds
     rig = to_camera_rig(cfg)
     b = cfg.controller.ibvs
@@ -110,7 +113,7 @@ def run_tomato_config(cfg: RunConfig, *, log: bool = True, progress: bool = Fals
     while True:
         scene = sample_scene(scene_rng)
         rec = TomatoLogRecorder(lambda: placement.controller.phase) if log else None
-        run = placement.run(scene, rng, recorder=rec)
+        run = placement.run(scene, rng, recorder=with_tap(rec, tap))
         if run.outcome.status is not EventStatus.NO_TARGET or skipped + 1 >= MAX_SCENES:
             break
         skipped += 1

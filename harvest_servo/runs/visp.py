@@ -21,10 +21,12 @@ import numpy as np
 
 from harvest_servo.config.presets import camera_section, to_camera, to_visp_kwargs
 from harvest_servo.config.schema import RunConfig
+from harvest_servo.errors import InvalidParameterError
 from harvest_servo.geometry.se3 import SE3
 from harvest_servo.logs.runlog import DetectionSeries, RunLog, ScalarSeries, StatusSeries, TransformSeries, camera_frame
 from harvest_servo.runs.result import RunResult, finite_or_none
 from harvest_servo.scenarios.visp_4pts import Visp4ptsResult, run_visp_4pts, visp_homogeneous_matrix
+from harvest_servo.stages.recorder import Recorder
 
 
 class ServoOutcome(Enum):
@@ -48,9 +50,13 @@ def _scene(cfg: RunConfig) -> tuple[np.ndarray, SE3, SE3]:
     return pts, cMo, cdMo
 
 
-def run_visp_config(cfg: RunConfig, *, log: bool = True, progress: bool = False) -> RunResult:
-    """One servo run of ``cfg`` (world ``visp_free_camera``, controller ``classic_ibvs`` or ``pbvs``)."""
+def run_visp_config(cfg: RunConfig, *, log: bool = True, progress: bool = False,
+                    tap: Recorder | None = None) -> RunResult:
+    """One servo run of ``cfg`` (world ``visp_free_camera``, controller ``classic_ibvs`` or ``pbvs``). It runs
+    ViSP's own loop, not the runner: there is no tick for a ``tap`` to see."""
     del progress
+    if tap is not None:
+        raise InvalidParameterError("tap: the ViSP world runs its own loop, not the runner; no recorder can be tapped")
     pts, cMo, cdMo = _scene(cfg)
     kw: dict[str, Any] = to_visp_kwargs(cfg)
     res = run_visp_4pts(points_o=pts, cMo=cMo, cdMo=cdMo, max_translation_velocity=cfg.safety.v_max_m_s,

@@ -25,7 +25,7 @@ from __future__ import annotations
 from typing import Any
 
 from harvest_servo.errors import ConfigurationError
-from harvest_servo.safety.acceleration import TwistAccelerationLimits
+from harvest_servo.safety.acceleration import JointAccelerationLimits, TwistAccelerationLimits
 from harvest_servo.safety.collision import CollisionLimits, CollisionMonitor, DistanceProvider
 from harvest_servo.safety.feature_loss import FeatureLossLimits
 from harvest_servo.safety.limits import JointLimits, TwistLimits
@@ -46,8 +46,10 @@ def completed_safety_configured(section: Any) -> bool:
 
 
 def build_safety_stage(limits: TwistLimits, section: Any, *, jacobian: JacobianFn | None = None,
-                       distance: DistanceProvider | None = None, joints: JointLimits | None = None) -> SafetyStage:
-    """The safety stage of ``limits`` plus the parts of ``section`` that are configured (module docstring)."""
+                       distance: DistanceProvider | None = None, joints: JointLimits | None = None,
+                       joint_acceleration: JointAccelerationLimits | None = None) -> SafetyStage:
+    """The safety stage of ``limits`` plus the parts of ``section`` that are configured (module docstring) and
+    ``joint_acceleration`` (the arm's joint-acceleration bounds, where the caller has an arm)."""
     va, wa = _get(section, "v_accel_max_m_s2"), _get(section, "w_accel_max_rad_s2")
     acceleration = None
     if va is not None or wa is not None:
@@ -76,5 +78,5 @@ def build_safety_stage(limits: TwistLimits, section: Any, *, jacobian: JacobianF
         kw = {k: _get(section, f"feature_{k}") for k in ("abort_s", "abort_frames", "backoff_speed_m_s",
                                                           "backoff_distance_m")}
         feature = FeatureLossLimits(float(hold), **{k: v for k, v in kw.items() if v is not None})
-    return SafetyStage(limits, joints, acceleration=acceleration, singularity=singularity, collision=collision,
-                       feature_loss=feature)
+    return SafetyStage(limits, joints, acceleration=acceleration, joint_acceleration=joint_acceleration,
+                       singularity=singularity, collision=collision, feature_loss=feature)

@@ -28,8 +28,10 @@ from harvest_servo.robots.free_flyer import FreeFlyer
 from harvest_servo.runner import Runner, RunSummary, Timing
 from harvest_servo.safety.limits import TwistLimits
 from harvest_servo.safety.stage import SafetyStage
+from harvest_servo.stages.controller import Controller
 from harvest_servo.stages.recorder import Recorder
 from harvest_servo.stages.robot import Robot
+from harvest_servo.stages.safety import Safety
 from harvest_servo.worlds.citrus_cameras import FixedCamera, FruitLocaliser, HandCamera
 from harvest_servo.worlds.citrus_recorder import CitrusTraceRecorder, Trace, every_for_budget
 from harvest_servo.worlds.citrus_world import CameraBody, CitrusScene, CitrusWorld, FreeFlyingCamera
@@ -63,8 +65,11 @@ def citrus_runner(scene: CitrusScene, cam: PinholeCamera, gains: RobustGains | G
                   timing: CitrusTiming, *, body: CameraBody | None = None, camera_pose0: SE3 | None = None,
                   robot: Robot | None = None, limits: TwistLimits | None = None,
                   fixed_camera: tuple[PinholeCamera, SE3] | None = None, recorder: Recorder | None = None,
-                  depth_range_m: tuple[float, float] = (0.02, 10.0)) -> Runner:
+                  depth_range_m: tuple[float, float] = (0.02, 10.0), controller: Controller | None = None,
+                  safety: Safety | None = None) -> Runner:
     """A runner of the citrus system. Give ``body`` (an arm world's camera body) or ``camera_pose0`` (free flyer).
+    ``controller`` (default: the seed's rotate-then-translate with ``gains``) and ``safety`` (default:
+    ``SafetyStage(limits)``) swap in another law or a completed safety stage.
 
     ``fixed_camera=None`` uses the seed's fixed-camera estimate (the true fruit plus the constant bias
     ``scene.estimate_b0 - scene.fruit_b0``); otherwise the fixed camera observes the fruit and (4)-(6) localise it.
@@ -84,8 +89,8 @@ def citrus_runner(scene: CitrusScene, cam: PinholeCamera, gains: RobustGains | G
         fixed = FixedCamera(fixed_camera[0], fixed_camera[1], timing.controller_period, 0.0, scene.pixel_noise_px)
         estimator = CitrusEstimator(cam, scene.fruit, B, fixed_camera=fixed_camera, depth_range_m=depth_range_m)
     return Runner(world, robot or FreeFlyer(B), [hand, fixed], IdealProjector(), estimator,
-                  RotateThenTranslate(cam, gains, switching, B), SafetyStage(limits), timing.runner_timing(),
-                  recorder)
+                  controller or RotateThenTranslate(cam, gains, switching, B), safety or SafetyStage(limits),
+                  timing.runner_timing(), recorder)
 
 
 TRACE_BUDGET_BYTES = 256 * 2**20  # the default (automatic) trace of run_citrus stays below this

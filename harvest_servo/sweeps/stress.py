@@ -36,7 +36,6 @@ configuration of each crashed trial, for ``harvest-servo run``). A killed run ke
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import itertools
 import math
@@ -45,7 +44,7 @@ import resource
 import sys
 import time
 import traceback
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import cache
@@ -60,9 +59,7 @@ from harvest_servo.config.presets import PRESETS
 from harvest_servo.config.schema import FAULT_SECTIONS, ControllerKind, RunConfig
 from harvest_servo.errors import HarvestServoError
 from harvest_servo.report.markdown import cell, format_value
-from harvest_servo.runner import Runner
 from harvest_servo.runs.execute import COMPATIBLE, execute
-from harvest_servo.stages.recorder import Recorder
 from harvest_servo.stages.records import Command, JointCommand, RobotState, Status
 from harvest_servo.sweeps.backends import Backend, LocalBackend, Trial
 from harvest_servo.sweeps.engine import peak_rss_mb, run_rows
@@ -445,45 +442,6 @@ class CommandCounter:
         return sum(self.statuses.get(int(s), 0) for s in statuses)
 
 
-class _Tee:
-    """The run's own recorder, and ``tap`` beside it (its result is the run's recorder's)."""
-
-    def __init__(self, inner: Recorder, tap: Recorder) -> None:
-        self.inner, self.tap = inner, tap
-
-    def record(self, t: float, world: Any, robot: RobotState, estimate: Any, command: Command,
-               joint_command: JointCommand) -> None:
-        self.inner.record(t, world, robot, estimate, command, joint_command)
-        self.tap.record(t, world, robot, estimate, command, joint_command)
-
-    def result(self) -> Any:
-        return self.inner.result()
-
-
-@contextlib.contextmanager
-def command_tap(tap: Recorder) -> Iterator[Recorder]:
-    """Within the block, every :meth:`Runner.run` also records into ``tap`` (its own recorder is kept and teed).
-
-    A stopgap: the configured runs (:func:`harvest_servo.runs.execute.execute`) take no extra recorder, so the
-    tap is installed on the :class:`Runner` class for the duration of one trial (one trial at a time per
-    process, as every backend runs them)."""
-    original = Runner.run
-
-    def run(self: Runner, rng: np.random.Generator, **kw: Any) -> Any:
-        inner = self.recorder
-        self.recorder = _Tee(inner, tap)
-        try:
-            return original(self, rng, **kw)
-        finally:
-            self.recorder = inner
-
-    Runner.run = run  # type: ignore[method-assign]
-    try:
-        yield tap
-    finally:
-        Runner.run = original  # type: ignore[method-assign]
-
-
 # --- one trial --------------------------------------------------------------------------------------------------------
 def _where(exc: BaseException, depth: int = 4) -> str | None:
     """The innermost ``depth`` frames of ``exc``'s traceback, outermost first: ``file:line in function > ...``."""
@@ -507,8 +465,7 @@ def stress_trial(cfg: RunConfig) -> dict[str, Any]:
     crash: dict[str, Any] | None = None
     result = None
     try:
-        with command_tap(tap):
-            result = execute(cfg, log=False)
+        result = execute(cfg, log=False, tap=tap)
     except Exception as exc:  # any exception is a finding: record it, the stress run goes on
         crash = {"crash_type": type(exc).__name__, "crash_message": " ".join(str(exc).split())[:500],
                  "crash_where": _where(exc)}
@@ -786,5 +743,5 @@ def render_report(m: Mapping[str, Any], crash_files: Sequence[str], plot: bool) 
 
 
 __all__ = ["DEFAULT_WORLDS", "WORLDS", "CommandCounter", "StressDirError", "StressOutcome", "StressPlan",
-           "StressResult", "StressSpec", "StressSpecError", "command_tap", "deterministic", "draw_config",
+           "StressResult", "StressSpec", "StressSpecError", "deterministic", "draw_config",
            "only_trial", "run_seed", "run_stress", "stress_trial", "summarize_trials"]
